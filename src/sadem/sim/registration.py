@@ -1,0 +1,15 @@
+"""Gymnasium registration of the SA-DEM environments."""
+
+import gymnasium as gym
+
+ENV_IDS = ("sadem/Manipulate-v0",)
+
+
+def register_envs() -> None:
+    """Register every SA-DEM env id once (idempotent)."""
+    if "sadem/Manipulate-v0" not in gym.registry:
+        gym.register(
+            id="sadem/Manipulate-v0",
+            entry_point="sadem.sim.envs:ManipulateEnv",
+            max_episode_steps=None,
+        )
