@@ -1,0 +1,376 @@
+"""The bin world (paper Sec. V-A, Fig. 6(a, b)), built once per object with ``MjSpec``.
+
+World frame: SI units, origin at the centre of the bin floor, z up. The scene holds
+
+* a table and a bin floor of ``2 * floor_half`` metres square (top face at z = 0);
+* four side panels, static box geoms that :meth:`Scene.set_layout` moves, resizes and
+  turns between episodes by writing ``geom_pos / geom_quat / geom_size`` (no recompile);
+* a floating parallel-jaw gripper, fingers closed and pointing down, on three slide
+  joints (translation only), gravity-compensated, and driven by a mocap body through a
+  soft weld: the paper's low-gain end-effector translation controller;
+* one object on a free joint.
+
+Physical properties that change per episode (floor friction, object mass) are written
+into the compiled model; the object's size scale picks one of a few cached models.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sadem.sim.objects import ObjectSpec
+
+PANEL_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+"""Inward normals of the panels at +x, -x, +y, -y."""
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Geometry and contact constants of the bin world.
+
+    Friction combination in MuJoCo takes the larger coefficient unless ``priority`` is
+    set, so floor, panels and fingers carry explicit priorities and keep their own.
+    """
+
+    timestep: float = 0.002
+    floor_half: float = 0.3
+    panel_height: float = 0.12
+    panel_thickness: float = 0.02
+    panel_friction: float = 0.35
+    finger_friction: float = 0.2
+    finger_radius: float = 0.01
+    finger_length: float = 0.08
+    gripper_mass: float = 0.2
+    # Soft weld: time constant 0.02 s at 0.2 kg is about 500 N/m of servo stiffness.
+    weld_solref: tuple[float, float] = (0.02, 1.0)
+    reset_position: tuple[float, float, float] = (0.0, -0.45, 0.35)
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One side panel: inner-face centre ``(x, y)``, inward unit normal, half length."""
+
+    centre: tuple[float, float]
+    normal: tuple[float, float]
+    half_length: float
+    height: float
+    thickness: float
+
+    @property
+    def yaw(self) -> float:
+        """Yaw of the panel's length axis (the normal turned by +90 degrees)."""
+        return float(np.arctan2(self.normal[1], self.normal[0]) + np.pi / 2)
+
+    def distance(self, xy: np.ndarray) -> np.ndarray:
+        """Signed distance of points ``(..., 2)`` in front of the inner face (> 0 inside)."""
+        return (np.asarray(xy) - np.asarray(self.centre)) @ np.asarray(self.normal)
+
+
+@dataclass(frozen=True)
+class LayoutConfig:
+    """Panel placement. ``fixed``: all panels at ``offset``, full length. ``random``:
+    each panel's inner face at a distance in ``offset_range`` from the centre, its
+    length in ``length_range`` slid along its side, and a yaw in ``+-max_yaw`` (the
+    paper's environmental generalization, Fig. 6(b)).
+    """
+
+    offset: float = 0.24
+    length: float = 0.56
+    offset_range: tuple[float, float] = (0.225, 0.26)
+    length_range: tuple[float, float] = (0.30, 0.56)
+    max_yaw: float = np.deg2rad(10.0)
+
+
+def sample_layout(
+    rng: np.random.Generator, mode: str, scene: SceneConfig, cfg: LayoutConfig = LayoutConfig()
+) -> tuple[Panel, ...]:
+    """Four panels, ``mode`` ``"fixed"`` or ``"random"``."""
+    panels = []
+    for normal in PANEL_NORMALS:
+        if mode == "fixed":
+            offset, length, slide, yaw = cfg.offset, cfg.length, 0.0, 0.0
+        elif mode == "random":
+            offset = rng.uniform(*cfg.offset_range)
+            length = rng.uniform(*cfg.length_range)
+            slide = rng.uniform(-1.0, 1.0) * max(0.0, (cfg.length_range[1] - length) / 2)
+            yaw = rng.uniform(-cfg.max_yaw, cfg.max_yaw)
+        else:
+            raise ValueError(f"unknown panel layout {mode!r}; use 'fixed' or 'random'")
+        tangent = np.array([-normal[1], normal[0]])
+        centre = -offset * normal + slide * tangent
+        c, s = np.cos(yaw), np.sin(yaw)
+        turned = np.array([c * normal[0] - s * normal[1], s * normal[0] + c * normal[1]])
+        panels.append(
+            Panel(
+                centre=(float(centre[0]), float(centre[1])),
+                normal=(float(turned[0]), float(turned[1])),
+                half_length=float(length / 2),
+                height=scene.panel_height,
+                thickness=scene.panel_thickness,
+            )
+        )
+    return tuple(panels)
+
+
+def principal_inertia(obj: ObjectSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Principal moments ``(3,)`` per unit mass about the centre of mass and the
+    quaternion ``(4,)`` of the principal axes in the object frame (uniform density)."""
+    meshes = [p.trimesh() for p in obj.parts]
+    volume = sum(m.volume for m in meshes)
+    # trimesh's tensor is for unit density about the mesh's own centre of mass; move
+    # each part's to the object's origin (the joint centre of mass) by parallel axes.
+    tensor = np.zeros((3, 3))
+    for m in meshes:
+        c = np.asarray(m.center_mass)
+        tensor += m.moment_inertia + m.volume * (c @ c * np.eye(3) - np.outer(c, c))
+    moments, axes = np.linalg.eigh(tensor / volume)
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] *= -1
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, axes.ravel())
+    return moments, quat
+
+
+def build_spec(obj: ObjectSpec, cfg: SceneConfig = SceneConfig()) -> mujoco.MjSpec:
+    """The scene as an ``MjSpec`` with ``obj`` on a free joint."""
+    spec = mujoco.MjSpec()
+    spec.modelname = f"sadem_bin_{obj.name}"
+    spec.option.timestep = cfg.timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.visual.global_.offwidth = 640
+    spec.visual.global_.offheight = 480
+    world = spec.worldbody
+
+    world.add_light(pos=[0, 0, 1.5], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])
+    world.add_camera(name="overview", pos=[0.0, -0.75, 0.65], xyaxes=[1, 0, 0, 0, 0.65, 0.76])
+    world.add_geom(
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.6, 0.6, 0.02],
+        pos=[0, 0, -0.03],
+        rgba=[0.55, 0.45, 0.35, 1],
+        contype=0,
+        conaffinity=0,
+    )
+    world.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[cfg.floor_half, cfg.floor_half, 0.01],
+        pos=[0, 0, -0.01],
+        rgba=[0.85, 0.85, 0.82, 1],
+        condim=6,
+        friction=[0.8, 0.003, 0.0005],
+        priority=1,
+    )
+    for i in range(4):
+        world.add_geom(
+            name=f"panel_{i}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.28, cfg.panel_thickness / 2, cfg.panel_height / 2],
+            pos=[0, 0, cfg.panel_height / 2],
+            rgba=[0.4, 0.55, 0.75, 1],
+            friction=[cfg.panel_friction, 0.003, 0.0005],
+            condim=4,
+            priority=2,
+        )
+
+    target = world.add_body(name="gripper_target", mocap=True, pos=list(cfg.reset_position))
+    target.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.004, 0, 0], contype=0, conaffinity=0, rgba=[1, 0, 0, 0.3])
+    gripper = world.add_body(name="gripper", pos=[0, 0, 0], gravcomp=1.0)
+    for axis, name in zip(np.eye(3), ("gripper_x", "gripper_y", "gripper_z")):
+        gripper.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis, damping=2.0)
+    half = cfg.finger_length / 2
+    gripper.add_geom(
+        name="finger",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        size=[cfg.finger_radius, half, 0],
+        pos=[0, 0, half],
+        mass=cfg.gripper_mass * 0.4,
+        friction=[cfg.finger_friction, 0.003, 0.0005],
+        priority=3,
+        rgba=[0.25, 0.25, 0.28, 1],
+    )
+    for side in (-1, 1):
+        gripper.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.006, 0.011, half],
+            pos=[side * 0.0055, 0, half + 0.004],
+            contype=0,
+            conaffinity=0,
+            mass=0.0,
+            rgba=[0.3, 0.3, 0.33, 1],
+        )
+    gripper.add_geom(
+        name="palm",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.045, 0.015, 0.012],
+        pos=[0, 0, cfg.finger_length + 0.012],
+        mass=cfg.gripper_mass * 0.6,
+        friction=[cfg.finger_friction, 0.003, 0.0005],
+        priority=3,
+        rgba=[0.2, 0.2, 0.22, 1],
+    )
+    spec.add_equality(
+        type=mujoco.mjtEq.mjEQ_WELD,
+        name="gripper_weld",
+        name1="gripper_target",
+        name2="gripper",
+        objtype=mujoco.mjtObj.mjOBJ_BODY,
+        solref=list(cfg.weld_solref),
+        # anchor, relative pose (identity: the fingertip sits on the target), torque scale;
+        # a zero quaternion would make MuJoCo take the offset of the initial configuration.
+        data=[0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0],
+    )
+
+    body = world.add_body(name="object", pos=[0, 0, 0.2])
+    body.add_freejoint(name="object_free")
+    moments, axes = principal_inertia(obj)
+    body.explicitinertial = True
+    body.mass = obj.mass
+    body.ipos = [0.0, 0.0, 0.0]
+    body.iquat = list(axes)
+    body.inertia = list(moments * obj.mass)
+    for k, part in enumerate(obj.parts):
+        common = dict(
+            name=f"object_{k}",
+            rgba=[0.9, 0.55, 0.2, 1],
+            friction=[0.5, 0.003, 0.0005],
+            condim=4,
+            mass=0.0,
+            density=0.0,
+        )
+        if part.kind == "box":
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(part.size), pos=list(part.pos), **common)
+        elif part.kind == "cylinder":
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[*part.size, 0], pos=list(part.pos), **common)
+        elif part.kind == "capsule":
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[*part.size, 0], pos=list(part.pos), **common)
+        else:
+            spec.add_mesh(name=f"object_mesh_{k}", uservert=np.asarray(part.vertices, dtype=np.float64).ravel().tolist())
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_mesh_{k}", **common)
+    return spec
+
+
+class Scene:
+    """A compiled bin world for one object at one size scale, with named handles.
+
+    All writes to the model happen here, so the env and the primitive never index raw
+    MuJoCo arrays by hand.
+    """
+
+    def __init__(self, obj: ObjectSpec, cfg: SceneConfig = SceneConfig()):
+        self.obj = obj
+        self.cfg = cfg
+        self.model = build_spec(obj, cfg).compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.floor_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self.panel_geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"panel_{i}") for i in range(4)]
+        self.object_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+        self.gripper_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper")
+        self.mocap_id = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper_target")]
+        joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
+        self.object_qpos = slice(m.jnt_qposadr[joint], m.jnt_qposadr[joint] + 7)
+        self.object_qvel = slice(m.jnt_dofadr[joint], m.jnt_dofadr[joint] + 6)
+        gx = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "gripper_x")
+        self.gripper_qpos = slice(m.jnt_qposadr[gx], m.jnt_qposadr[gx] + 3)
+        self.gripper_qvel = slice(m.jnt_dofadr[gx], m.jnt_dofadr[gx] + 3)
+        self.object_geoms = np.flatnonzero(m.geom_bodyid == self.object_body)
+        self.gripper_geoms = np.flatnonzero((m.geom_bodyid == self.gripper_body) & (m.geom_contype > 0))
+        self.nominal_mass = float(m.body_mass[self.object_body])
+        self.nominal_inertia = m.body_inertia[self.object_body].copy()
+        self.panels: tuple[Panel, ...] = ()
+
+    def set_layout(self, panels: tuple[Panel, ...]) -> None:
+        """Move and resize the four panel geoms (static geoms: no recompile)."""
+        m = self.model
+        for gid, panel in zip(self.panel_geoms, panels):
+            normal = np.asarray(panel.normal)
+            centre = np.asarray(panel.centre) - normal * panel.thickness / 2
+            half = np.array([panel.half_length, panel.thickness / 2, panel.height / 2])
+            m.geom_pos[gid] = [centre[0], centre[1], panel.height / 2]
+            yaw = panel.yaw
+            m.geom_quat[gid] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+            m.geom_size[gid] = half
+            # The broad phase reads these; they must follow the new size.
+            m.geom_rbound[gid] = float(np.linalg.norm(half))
+            m.geom_aabb[gid] = np.r_[0.0, 0.0, 0.0, half]
+            # Compiled from an unrotated geom, the panel is flagged as sharing its
+            # body's frame, and kinematics would then skip its new rotation.
+            m.geom_sameframe[gid] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+        self.panels = panels
+
+    def set_physics(self, mass: float, floor_friction: float) -> None:
+        """Object mass (inertia scaled along) and floor-object friction for an episode."""
+        m = self.model
+        ratio = mass / self.nominal_mass
+        m.body_mass[self.object_body] = mass
+        m.body_inertia[self.object_body] = self.nominal_inertia * ratio
+        m.geom_friction[self.floor_geom, 0] = floor_friction
+        mujoco.mj_setConst(m, self.data)
+
+    def park_gripper(self) -> None:
+        """Teleport the gripper (and its mocap target) to the reset pose, at rest."""
+        self.teleport_gripper(np.asarray(self.cfg.reset_position))
+
+    def teleport_gripper(self, pos: np.ndarray) -> None:
+        d = self.data
+        d.qpos[self.gripper_qpos] = pos
+        d.qvel[self.gripper_qvel] = 0.0
+        d.mocap_pos[self.mocap_id] = pos
+
+    def set_object_pose(self, pos: np.ndarray, quat: np.ndarray) -> None:
+        d = self.data
+        d.qpos[self.object_qpos] = np.r_[pos, quat]
+        d.qvel[self.object_qvel] = 0.0
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """World position ``(3,)`` and quaternion ``(4,)`` (w, x, y, z) of the object."""
+        q = self.data.qpos[self.object_qpos]
+        return q[:3].copy(), q[3:].copy()
+
+    def object_speed(self) -> float:
+        """Linear speed (m/s) plus angular speed times 0.1 m: one 'still' threshold."""
+        v = self.data.qvel[self.object_qvel]
+        return float(np.linalg.norm(v[:3]) + 0.1 * np.linalg.norm(v[3:]))
+
+    def gripper_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Contacts between gripper and object: points ``(K, 3)`` and the forces that
+        the gripper applies to the object ``(K, 3)``, world frame."""
+        m, d = self.model, self.data
+        n = d.ncon
+        if n == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        geom = d.contact.geom[:n]
+        is_obj1 = np.isin(geom[:, 0], self.object_geoms)
+        is_obj2 = np.isin(geom[:, 1], self.object_geoms)
+        is_grip1 = np.isin(geom[:, 0], self.gripper_geoms)
+        is_grip2 = np.isin(geom[:, 1], self.gripper_geoms)
+        idx = np.flatnonzero((is_obj1 & is_grip2) | (is_obj2 & is_grip1))
+        points = np.empty((len(idx), 3))
+        forces = np.empty((len(idx), 3))
+        local = np.zeros(6)
+        for row, i in enumerate(idx):
+            mujoco.mj_contactForce(m, d, int(i), local)
+            frame = d.contact.frame[i].reshape(3, 3)
+            # Contact force acts on geom2 along +normal (frame row 0) from geom1.
+            world = frame.T @ local[:3]
+            forces[row] = world if is_obj2[i] else -world
+            points[row] = d.contact.pos[i]
+        return points, forces
+
+    def gripper_penetration(self) -> float:
+        """Deepest penetration (m, >= 0) of the gripper into anything, after mj_forward."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return 0.0
+        geom = d.contact.geom[:n]
+        mask = np.isin(geom, self.gripper_geoms).any(axis=1)
+        if not mask.any():
+            return 0.0
+        return float(max(0.0, -d.contact.dist[:n][mask].min()))

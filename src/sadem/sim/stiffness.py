@@ -1,0 +1,121 @@
+"""Stiffness model of SA-DEM (paper Sec. III, Eq. 1-2; Sec. V-A).
+
+The simulator does not deform objects. Following the paper, a soft object instead
+*weakens the moment arm* of the force that the gripper applies to it:
+
+* Under a contact force ``F`` a soft object compresses by ``delta = |F| / k_s``
+  (``k_s`` in N/m, the object's stiffness coefficient, drawn per episode).
+* The compression happens along the moment arm ``r = c - g`` from the object's centre
+  of mass ``g`` to the contact point ``c``: the force acts, in effect, at
+  ``c' = c - delta * r / |r|``, so its torque about the centre of mass shrinks from
+  ``r x F`` to ``(1 - delta / |r|) (r x F)``. This is Eq. 1 with the strain
+  ``F cos(theta) / (A E)`` written as ``delta / |r|``: the torque that the gripper
+  can transmit falls as the force grows, and vanishes (``delta >= |r|``) at the upper
+  bound of Eq. 2.
+* The translational push (the force itself) is unchanged, so a soft object is still
+  pushed around the plane; only its rotation by the gripper is weaker.
+
+Consequences, which the physics check (``sadem check-physics``) verifies:
+
+* **Poke** tips an object over its far bottom edge with a horizontal push at height
+  ``z``; quasi-statically it needs floor friction ``mu >= (w / 2) / z_eff`` where
+  ``z_eff`` is the effective push height. Weakening the arm lowers ``z_eff`` below
+  what friction allows, and the soft object slides instead of tipping (Eq. 2, d = h).
+* **Flip** pushes the object against a panel, which removes the friction limit (the
+  object cannot slide away) and supplies most of the torque itself through its
+  reaction force, so flipping still works on soft objects (Eq. 2, d = l).
+
+Rigid objects have ``k_s = inf`` and are unaffected. In simulation the correction is
+applied as a pure torque on the object body (``xfrc_applied``), recomputed from the
+gripper-object contact forces at every control tick.
+
+Constants (``StiffnessRange``): soft ``k_s`` is drawn log-uniformly from
+``[40, 160] N/m``, the range of household foam and stuffed objects (a kitchen
+sponge is ~100-500 N/m, a plush toy ~50-200 N/m) under fingertip loads of a few
+newtons, which compress them by 1-5 cm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+RIGID_K = float("inf")
+
+
+@dataclass(frozen=True)
+class StiffnessRange:
+    """Range of the stiffness coefficient of soft objects, in N/m (log-uniform)."""
+
+    k_low: float = 40.0
+    k_high: float = 160.0
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.k_low <= self.k_high < np.inf):
+            raise ValueError(
+                f"stiffness range must satisfy 0 < k_low <= k_high < inf, got "
+                f"({self.k_low}, {self.k_high})"
+            )
+
+    def sample(self, rng: np.random.Generator) -> float:
+        return float(np.exp(rng.uniform(np.log(self.k_low), np.log(self.k_high))))
+
+
+def compression(force_norm: np.ndarray | float, k_s: float) -> np.ndarray:
+    """Compression ``delta = |F| / k_s`` of the object under a contact force, in metres.
+
+    Args:
+        force_norm: contact force magnitude(s) in N, any shape, >= 0.
+        k_s: stiffness coefficient in N/m (``inf`` for rigid objects: no compression).
+    """
+    force_norm = np.asarray(force_norm, dtype=np.float64)
+    if not k_s > 0.0:
+        raise ValueError(f"stiffness coefficient must be > 0, got {k_s}")
+    if np.isinf(k_s):
+        return np.zeros_like(force_norm)
+    return np.maximum(force_norm, 0.0) / k_s
+
+
+def arm_factor(arm_length: np.ndarray | float, delta: np.ndarray | float) -> np.ndarray:
+    """Fraction ``1 - delta / |r|`` of the torque that survives compression, in [0, 1]."""
+    arm_length = np.asarray(arm_length, dtype=np.float64)
+    delta = np.asarray(delta, dtype=np.float64)
+    safe = np.where(arm_length > 1e-9, arm_length, 1.0)
+    factor = np.where(arm_length > 1e-9, 1.0 - delta / safe, 1.0)
+    return np.clip(factor, 0.0, 1.0)
+
+
+def torque_correction(
+    contact_points: np.ndarray, forces: np.ndarray, com: np.ndarray, k_s: float
+) -> np.ndarray:
+    """Pure torque to add to a rigid-body simulation so that it behaves as the soft model.
+
+    The gripper touches the object at ``K`` contact points (a face contact has several).
+    The object compresses under their total force ``F = sum_j F_j``; the arm is the
+    distance from the centre of mass to the force-weighted contact centroid. The
+    torque ``tau = sum_j r_j x F_j`` that the contacts apply about the centre of mass
+    is scaled by ``arm_factor(|r|, |F| / k_s)``, so the correction is
+    ``-(1 - factor) * tau``.
+
+    Args:
+        contact_points: ``(K, 3)`` world contact points of the gripper on the object.
+        forces: ``(K, 3)`` world forces that the gripper applies to the object, in N.
+        com: ``(3,)`` the object's centre of mass.
+        k_s: stiffness coefficient in N/m (``inf``: rigid, zero correction).
+
+    Returns:
+        ``(3,)`` world torque in N m.
+    """
+    contact_points = np.asarray(contact_points, dtype=np.float64).reshape(-1, 3)
+    forces = np.asarray(forces, dtype=np.float64).reshape(-1, 3)
+    if np.isinf(k_s) or len(forces) == 0:
+        return np.zeros(3)
+    arms = contact_points - np.asarray(com, dtype=np.float64)
+    weights = np.linalg.norm(forces, axis=1)
+    total = forces.sum(axis=0)
+    if weights.sum() <= 0.0:
+        return np.zeros(3)
+    centroid_arm = (weights[:, None] * arms).sum(axis=0) / weights.sum()
+    factor = arm_factor(np.linalg.norm(centroid_arm), compression(np.linalg.norm(total), k_s))
+    return -(1.0 - float(factor)) * np.cross(arms, forces).sum(axis=0)
