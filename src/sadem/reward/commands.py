@@ -53,7 +53,8 @@ def resolve_trial_fn(policy: str) -> TrialFn:
     try:
         module = importlib.import_module(TRIAL_FN_MODULE)
     except ModuleNotFoundError as exc:
-        if exc.name is None or not TRIAL_FN_MODULE.startswith(exc.name):
+        missing = exc.name or ""
+        if not (missing == TRIAL_FN_MODULE or TRIAL_FN_MODULE.startswith(missing + ".")):
             raise  # a dependency of the module is missing: that is a real error
         raise TrialFunctionUnavailableError(
             f"success-map trials need {TRIAL_FN_MODULE}.make_trial_fn(policy), which is "
