@@ -40,7 +40,7 @@ class SceneConfig:
     panel_height: float = 0.12
     panel_thickness: float = 0.02
     panel_friction: float = 0.35
-    finger_friction: float = 0.2
+    finger_friction: float = 0.1
     finger_radius: float = 0.01
     finger_length: float = 0.08
     gripper_mass: float = 0.2

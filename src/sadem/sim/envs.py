@@ -1,0 +1,347 @@
+"""Gymnasium environment of the SA-DEM low-level task (``sadem/Manipulate-v0``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from sadem.sim.objects import ObjectSpec, resolve_objects
+from sadem.sim.pointcloud import MeshSurfaceSource, PointCloudSource, SurfaceSamples, sample_surface
+from sadem.sim.poses import stable_poses
+from sadem.sim.primitives import PrimitiveConfig, PrimitiveResult, execute, settle
+from sadem.sim.scene import LayoutConfig, Scene, SceneConfig, sample_layout
+from sadem.sim.stiffness import RIGID_K, StiffnessRange
+from sadem.sim.task import (
+    ACTION_TYPES,
+    Pose,
+    TaskConfig,
+    is_success,
+    mean_distance,
+    sample_initial,
+    sample_target,
+)
+
+STIFFNESS_MODES = ("rigid", "soft", "mixed")
+LAYOUTS = ("fixed", "random")
+N_DISTANCE_POINTS = 256
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Per-episode physical randomization (uniform unless noted).
+
+    ``mass_scale`` multiplies the object's nominal mass; ``floor_friction`` is the
+    object-floor Coulomb coefficient (household materials on a bin floor);
+    ``size_scales`` are the size factors drawn from (each is a cached model).
+    """
+
+    mass_scale: tuple[float, float] = (0.8, 1.2)
+    floor_friction: tuple[float, float] = (0.75, 1.0)
+    size_scales: tuple[float, ...] = (0.95, 1.0, 1.05)
+    stiffness: StiffnessRange = StiffnessRange()
+
+
+class ManipulateEnv(gym.Env):
+    """Non-prehensile reorientation of one object in a bin, one primitive per step.
+
+    ## Description
+    The paper's low-level task (SA-DEM Sec. IV-C, V-A). A non-graspable object lies in a
+    bin with four side panels. Each step the agent picks a contact point on the object's
+    point cloud and a push direction; a floating parallel-jaw gripper (fingers closed)
+    pokes the object there (see :mod:`sadem.sim.primitives`). The goal is a graspable
+    target pose (z axis up) chosen by the action type: ``poke`` tips it up near where it
+    lies; ``flip`` stands it up against the nearest supporting panel.
+    Soft objects weaken the torque that the gripper applies (:mod:`sadem.sim.stiffness`).
+
+    ## Observation
+    ``Dict``:
+
+    * ``object_points`` ``(N_o, 3)`` float32: visible object surface points, world frame (m).
+    * ``object_normals`` ``(N_o, 3)`` float32: their outward unit normals.
+    * ``goal_flow`` ``(N_o, 3)`` float32: each point's target position minus its position.
+    * ``env_points`` ``(N_e, 3)`` float32: floor and panel points.
+    * ``env_labels`` ``(N_e,)`` float32: 0.0 plane (floor), 1.0 wall (panel).
+    * ``action_type`` ``Discrete(2)``: 0 poke, 1 flip (the high-level decision).
+
+    ## Action
+    ``Box((4,), float32)``: ``a[0]`` the index of the contact point in ``object_points``
+    (rounded to the nearest integer, in ``[0, N_o - 1]``); ``a[1:4]`` the push
+    direction, normalized by the env (finite, non-zero).
+
+    ## Reward
+    Eq. 7: minus the mean distance (m) between corresponding object points at the
+    current and the target pose (over a fixed set of 256 surface points).
+
+    ## Starting State
+    Object: a stable non-graspable pose, random yaw and x, y in the bin, settled. Panel
+    layout ``fixed`` or ``random`` (offset, length and yaw per panel). Stiffness rigid
+    (``k_s = inf``) or soft (``k_s`` log-uniform in [40, 160] N/m); mass, floor friction
+    and size scale randomized (:class:`Randomization`).
+
+    ## Episode End
+    Terminated on success (z up within 20 degrees and mean distance < 3 cm) or when the
+    object leaves the bin; truncated after ``max_steps`` (10) steps.
+
+    ## Arguments
+    * ``objects``: a set name (``single``, ``cuboid``, ``cylinder``, ``train``,
+      ``unseen``, ``all``), an object name, or a list of names / :class:`ObjectSpec`
+      (e.g. from :func:`sadem.sim.objects.from_mesh`).
+    * ``stiffness``: ``rigid``, ``soft`` or ``mixed`` (half each).
+    * ``action_type``: ``poke``, ``flip`` or ``mixed`` (half each).
+    * ``layout``: ``fixed`` or ``random``.
+    * ``n_object_points``, ``n_env_points``: cloud sizes (256, 256).
+    * ``adhesive``: the successive-adhesive baseline (no return between steps).
+    * ``max_steps``: episode length (10).
+    * ``render_mode``: ``None`` or ``"rgb_array"``.
+    * ``source``, ``primitive``, ``task``, ``scene``, ``randomization``: config objects.
+
+    ``reset(options=...)`` accepts ``object``, ``stiffness`` (``rigid``/``soft``), ``k_s``,
+    ``action_type`` and ``target`` (a :class:`~sadem.sim.task.Pose`) to pin a scene down.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        objects: str | list | tuple | ObjectSpec = "single",
+        stiffness: str = "mixed",
+        action_type: str = "mixed",
+        layout: str = "fixed",
+        n_object_points: int = 256,
+        n_env_points: int = 256,
+        adhesive: bool = False,
+        max_steps: int = 10,
+        render_mode: str | None = None,
+        source: PointCloudSource | None = None,
+        primitive: PrimitiveConfig | None = None,
+        task: TaskConfig | None = None,
+        scene: SceneConfig | None = None,
+        randomization: Randomization | None = None,
+    ):
+        _check_choice("stiffness", stiffness, STIFFNESS_MODES)
+        _check_choice("action_type", action_type, (*ACTION_TYPES, "mixed"))
+        _check_choice("layout", layout, LAYOUTS)
+        _check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
+        if n_object_points < 1 or n_env_points < 1 or max_steps < 1:
+            raise ValueError(
+                f"n_object_points, n_env_points and max_steps must be >= 1, got "
+                f"{n_object_points}, {n_env_points}, {max_steps}"
+            )
+        self.objects = resolve_objects(objects)
+        self.stiffness_mode = stiffness
+        self.action_type_mode = action_type
+        self.layout = layout
+        self.render_mode = render_mode
+        self.source = source or MeshSurfaceSource(n_object_points, n_env_points)
+        self.primitive = primitive or PrimitiveConfig(adhesive=adhesive)
+        self.task = task or TaskConfig(max_steps=max_steps)
+        self.scene_cfg = scene or SceneConfig()
+        self.randomization = randomization or Randomization()
+        self.layout_cfg = LayoutConfig()
+        self.n_object_points = self.source.n_object_points
+        self.n_env_points = self.source.n_env_points
+
+        n_o, n_e = self.n_object_points, self.n_env_points
+        self.observation_space = spaces.Dict(
+            {
+                "object_points": spaces.Box(-np.inf, np.inf, (n_o, 3), np.float32),
+                "object_normals": spaces.Box(-1.0, 1.0, (n_o, 3), np.float32),
+                "goal_flow": spaces.Box(-np.inf, np.inf, (n_o, 3), np.float32),
+                "env_points": spaces.Box(-np.inf, np.inf, (n_e, 3), np.float32),
+                "env_labels": spaces.Box(0.0, 1.0, (n_e,), np.float32),
+                "action_type": spaces.Discrete(2),
+            }
+        )
+        self.action_space = spaces.Box(
+            low=np.array([0.0, -1.0, -1.0, -1.0], dtype=np.float32),
+            high=np.array([n_o - 1, 1.0, 1.0, 1.0], dtype=np.float32),
+            dtype=np.float32,
+        )
+
+        self._scenes: dict[tuple[str, float], Scene] = {}
+        self._samples: dict[str, SurfaceSamples] = {}
+        self._renderer: mujoco.Renderer | None = None
+        self._renderer_scene: Scene | None = None
+        self._scene: Scene | None = None
+
+    # -- episode ---------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        options = dict(options or {})
+        unknown = set(options) - {"object", "stiffness", "k_s", "action_type", "target"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}")
+
+        obj = self._pick_object(options.get("object"), rng)
+        scale = float(rng.choice(self.randomization.size_scales))
+        scene = self._get_scene(obj, scale)
+        self._scene, self._obj_scaled = scene, scene.obj
+        self._points_local = self._surface(obj).points * scale
+        self._normals_local = self._surface(obj).normals
+        self._distance_points = self._points_local[:N_DISTANCE_POINTS]
+
+        stiffness = options.get("stiffness") or self._draw(self.stiffness_mode, ("rigid", "soft"), rng)
+        _check_choice("stiffness", stiffness, ("rigid", "soft"))
+        self.k_s = RIGID_K if stiffness == "rigid" else float(options.get("k_s") or self.randomization.stiffness.sample(rng))
+        self.stiffness = stiffness
+        self.action_type = options.get("action_type") or self._draw(self.action_type_mode, ACTION_TYPES, rng)
+        _check_choice("action_type", self.action_type, ACTION_TYPES)
+
+        panels = sample_layout(rng, self.layout, self.scene_cfg, self.layout_cfg)
+        scene.set_layout(panels)
+        r = self.randomization
+        scene.set_physics(
+            mass=scene.nominal_mass * rng.uniform(*r.mass_scale), floor_friction=rng.uniform(*r.floor_friction)
+        )
+        mujoco.mj_resetData(scene.model, scene.data)
+        init = sample_initial(self._obj_scaled, stable_poses(self._obj_scaled), panels, rng, self.task)
+        scene.set_object_pose(init.pos, init.quat)
+        scene.park_gripper()
+        mujoco.mj_forward(scene.model, scene.data)
+        settle(scene, self.primitive)
+
+        target = options.get("target")
+        if target is None:
+            target = sample_target(self._obj_scaled, self._current_pose(), self.action_type, panels, rng, self.task)
+        self.target = target
+        self.initial = self._current_pose()
+        self._env_points, self._env_labels = self.source.env_cloud(panels, rng)
+        self._steps = 0
+        obs = self._observe()
+        return obs, self._info(mean_distance(self._distance_points, self.initial, self.target), blocked=False)
+
+    def step(self, action):
+        if self._scene is None:
+            raise RuntimeError("call reset() before step()")
+        index, direction = self._parse_action(action)
+        point = self._obs_points[index].astype(np.float64)
+        normal = self._obs_normals[index].astype(np.float64)
+        result: PrimitiveResult = execute(
+            self._scene, point, normal, direction, self.k_s, self.primitive, first_step=self._steps == 0
+        )
+        self._steps += 1
+        current = self._current_pose()
+        distance = mean_distance(self._distance_points, current, self.target)
+        out_of_bounds = bool(np.abs(current.pos[:2]).max() > self.scene_cfg.floor_half or current.pos[2] < -0.05)
+        success = is_success(distance, current, self.task)
+        terminated = success or out_of_bounds
+        truncated = not terminated and self._steps >= self.task.max_steps
+        obs = self._observe()
+        info = self._info(distance, blocked=result.blocked, success=success, out_of_bounds=out_of_bounds)
+        return obs, -distance, terminated, truncated, info
+
+    # -- rendering -------------------------------------------------------------------
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self._scene is None:
+            return None
+        if self._renderer is None or self._renderer_scene is not self._scene:
+            self._close_renderer()
+            self._renderer = _make_renderer(self._scene.model)
+            self._renderer_scene = self._scene
+        self._renderer.update_scene(self._scene.data, camera="overview")
+        return self._renderer.render().copy()
+
+    def close(self):
+        self._close_renderer()
+
+    def _close_renderer(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+            self._renderer_scene = None
+
+    # -- internals -------------------------------------------------------------------
+
+    def _pick_object(self, name: str | None, rng: np.random.Generator) -> ObjectSpec:
+        if name is None:
+            return self.objects[int(rng.integers(len(self.objects)))]
+        for obj in self.objects:
+            if obj.name == name:
+                return obj
+        raise ValueError(f"object {name!r} is not in this env's set {[o.name for o in self.objects]}")
+
+    @staticmethod
+    def _draw(mode: str, choices: tuple[str, ...], rng: np.random.Generator) -> str:
+        return choices[int(rng.integers(len(choices)))] if mode == "mixed" else mode
+
+    def _get_scene(self, obj: ObjectSpec, scale: float) -> Scene:
+        key = (obj.fingerprint(), scale)
+        if key not in self._scenes:
+            self._scenes[key] = Scene(obj.scaled(scale), self.scene_cfg)
+        return self._scenes[key]
+
+    def _surface(self, obj: ObjectSpec) -> SurfaceSamples:
+        key = obj.fingerprint()
+        if key not in self._samples:
+            self._samples[key] = sample_surface(obj)
+        return self._samples[key]
+
+    def _current_pose(self) -> Pose:
+        pos, quat = self._scene.object_pose()
+        return Pose(pos, quat / np.linalg.norm(quat))
+
+    def _observe(self) -> dict:
+        current = self._current_pose()
+        samples = SurfaceSamples(self._points_local, self._normals_local)
+        idx, points, normals = self.source.object_cloud(samples, current.pos, current.rot, self.np_random)
+        goal = self._points_local[idx] @ self.target.rot.T + self.target.pos
+        self._obs_points, self._obs_normals = points, normals
+        return {
+            "object_points": points.astype(np.float32),
+            "object_normals": normals.astype(np.float32),
+            "goal_flow": (goal - points).astype(np.float32),
+            "env_points": self._env_points,
+            "env_labels": self._env_labels,
+            "action_type": ACTION_TYPES.index(self.action_type),
+        }
+
+    def _info(self, distance: float, blocked: bool, success: bool = False, out_of_bounds: bool = False) -> dict:
+        return {
+            "is_success": bool(success),
+            "distance": float(distance),
+            "stiffness": self.stiffness,
+            "k_s": float(self.k_s),
+            "action_type": self.action_type,
+            "object": self._obj_scaled.name,
+            "steps": self._steps,
+            "blocked": bool(blocked),
+            "out_of_bounds": bool(out_of_bounds),
+        }
+
+    def _parse_action(self, action) -> tuple[int, np.ndarray]:
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (4,):
+            raise ValueError(f"action must have 4 entries (point index, direction x, y, z), got shape {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        n = self.n_object_points
+        if not (-0.5 <= a[0] < n - 0.5):
+            raise ValueError(f"point index {a[0]} is out of range [0, {n - 1}]")
+        norm = float(np.linalg.norm(a[1:]))
+        if norm < 1e-6:
+            raise ValueError(f"push direction must be non-zero, got {a[1:].tolist()}")
+        return int(round(a[0])), a[1:] / norm
+
+
+def _check_choice(name: str, value, choices) -> None:
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}; use one of {list(choices)}")
+
+
+def _make_renderer(model: mujoco.MjModel) -> mujoco.Renderer:
+    """A renderer, or a clear error when this machine has no usable OpenGL."""
+    try:
+        return mujoco.Renderer(model, height=480, width=640)
+    except Exception as exc:  # GL back ends fail with many exception types
+        raise RuntimeError(
+            "rendering needs OpenGL: on a headless machine install OSMesa "
+            "(apt-get install libosmesa6) and set MUJOCO_GL=osmesa before importing sadem "
+            f"(MuJoCo said: {exc})"
+        ) from exc

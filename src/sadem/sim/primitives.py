@@ -1,0 +1,135 @@
+"""The low-level motion primitive: "Regress per-point motion" (paper Sec. V-A).
+
+Given a contact point ``c`` on the object cloud, its outward normal ``n`` and a unit
+direction ``a``:
+
+1. teleport the gripper to a pre-contact point ``precontact`` metres out along ``n``
+   (skipped by the successive-adhesive variant after its first step, which moves there
+   from wherever the last step ended);
+2. move in to ``c`` with the low-gain controller (the mocap target moves at
+   ``approach_speed``; the soft weld drags the fingers after it);
+3. push ``n_strides`` strides of ``stride`` metres along ``a`` at ``push_speed``;
+4. return to the reset pose (teleport; the successive-adhesive variant stays) and let
+   the object settle (until it is still, at most ``settle_time``).
+
+The finger is a capsule whose bottom hemisphere is centred on the gripper origin, so
+the origin is driven to ``c + r n`` (``r``: finger radius) for the finger's surface to
+meet ``c``. Physics runs in chunks of ``control_substeps`` between control ticks
+(``mj_step(..., nstep)``): at each tick the mocap target advances and, for soft
+objects, the stiffness torque correction is refreshed from the contact forces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sadem.sim.scene import Scene
+from sadem.sim.stiffness import torque_correction
+
+
+@dataclass(frozen=True)
+class PrimitiveConfig:
+    """Durations and distances of the primitive (SI units)."""
+
+    precontact: float = 0.03
+    stride: float = 0.02
+    n_strides: int = 3
+    approach_speed: float = 0.25
+    push_speed: float = 0.15
+    control_substeps: int = 10
+    settle_time: float = 0.6
+    settle_speed: float = 0.01
+    min_finger_height: float = 0.002
+    max_penetration: float = 0.003
+    adhesive: bool = False
+
+
+@dataclass(frozen=True)
+class PrimitiveResult:
+    """What happened: ``blocked`` when the pre-contact pose was inside an obstacle (no
+    motion was made), and the number of physics substeps used."""
+
+    blocked: bool
+    substeps: int
+
+
+def _path(points: list[np.ndarray], speeds: list[float], tick: float) -> np.ndarray:
+    """Mocap waypoints ``(T, 3)``, one per control tick, along a polyline."""
+    out = []
+    for start, end, speed in zip(points[:-1], points[1:], speeds):
+        length = float(np.linalg.norm(end - start))
+        n = max(1, int(np.ceil(length / (speed * tick))))
+        out.append(start + (end - start) * (np.arange(1, n + 1)[:, None] / n))
+    return np.concatenate(out)
+
+
+def execute(
+    scene: Scene,
+    point: np.ndarray,
+    normal: np.ndarray,
+    direction: np.ndarray,
+    k_s: float,
+    cfg: PrimitiveConfig = PrimitiveConfig(),
+    first_step: bool = True,
+) -> PrimitiveResult:
+    """Run the primitive in ``scene`` (see module docstring). ``direction`` is unit."""
+    m, d = scene.model, scene.data
+    radius = scene.cfg.finger_radius
+    floor = radius + cfg.min_finger_height
+    contact = point + radius * normal
+    contact[2] = max(contact[2], floor)
+    pre = contact + cfg.precontact * normal
+    pre[2] = max(pre[2], floor)
+    tick = cfg.control_substeps * m.opt.timestep
+    substeps = 0
+
+    if cfg.adhesive and not first_step:
+        start = d.mocap_pos[scene.mocap_id].copy()
+        waypoints = [start, pre, contact]
+        speeds = [cfg.approach_speed, cfg.approach_speed]
+    else:
+        scene.teleport_gripper(pre)
+        mujoco.mj_forward(m, d)
+        if scene.gripper_penetration() > cfg.max_penetration:
+            scene.park_gripper()
+            mujoco.mj_forward(m, d)
+            return PrimitiveResult(blocked=True, substeps=0)
+        waypoints = [pre, contact]
+        speeds = [cfg.approach_speed]
+    for _ in range(cfg.n_strides):
+        nxt = waypoints[-1] + cfg.stride * direction
+        nxt[2] = max(nxt[2], floor)
+        waypoints.append(nxt)
+        speeds.append(cfg.push_speed)
+
+    soft = np.isfinite(k_s)
+    for target in _path(waypoints, speeds, tick):
+        d.mocap_pos[scene.mocap_id] = target
+        if soft:
+            points, forces = scene.gripper_contacts()
+            com = d.xipos[scene.object_body]
+            d.xfrc_applied[scene.object_body, 3:] = torque_correction(points, forces, com, k_s)
+        mujoco.mj_step(m, d, cfg.control_substeps)
+        substeps += cfg.control_substeps
+    d.xfrc_applied[scene.object_body] = 0.0
+
+    if not cfg.adhesive:
+        scene.park_gripper()
+    substeps += settle(scene, cfg)
+    return PrimitiveResult(blocked=False, substeps=substeps)
+
+
+def settle(scene: Scene, cfg: PrimitiveConfig = PrimitiveConfig()) -> int:
+    """Step until the object is still for two ticks, at most ``settle_time``; substeps used."""
+    m, d = scene.model, scene.data
+    max_ticks = int(np.ceil(cfg.settle_time / (cfg.control_substeps * m.opt.timestep)))
+    still = 0
+    for tick in range(max_ticks):
+        mujoco.mj_step(m, d, cfg.control_substeps)
+        still = still + 1 if scene.object_speed() < cfg.settle_speed else 0
+        if still >= 2:
+            return (tick + 1) * cfg.control_substeps
+    return max_ticks * cfg.control_substeps

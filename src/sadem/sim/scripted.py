@@ -1,0 +1,166 @@
+"""Scripted reference strategies: hand-written policies that use only observations and
+the public action (contact point index + direction).
+
+They are the physics check's yardstick (``sadem check-physics``) and a baseline: if
+they cannot poke a rigid box up, or flip a soft one against a panel, the simulation
+is wrong, not the learner.
+
+* :func:`poke_policy`: tip the object up where it lies by pushing high on the face
+  that must end on top (the pushed face rolls up), then place it with planar pushes.
+* :func:`flip_policy`: push the object against the panel next to the target, then push
+  low on the face away from the panel: the object climbs the panel, the face toward the
+  panel ends on top (the panel takes the reaction, so softness does not matter), then
+  place it with planar pushes.
+
+The object's pose relative to its target comes from the goal flow (Kabsch fit of the
+current points onto current + flow), its z axis from that rotation (the target has z
+up).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from sadem.sim.geometry import kabsch
+from sadem.sim.pointcloud import WALL
+
+Policy = Callable[[dict], np.ndarray]
+
+STROKE = 0.06  # three 2 cm strides
+
+
+def _pose_error(obs: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Current z axis (world), the object's centre estimate and its planar shift to the target."""
+    points = obs["object_points"].astype(np.float64)
+    goal = points + obs["goal_flow"].astype(np.float64)
+    rot, trans = kabsch(points, goal)
+    z_axis = rot.T @ np.array([0.0, 0.0, 1.0])
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre = (lo + hi) / 2
+    shift = (rot @ centre + trans) - centre
+    return z_axis, centre, shift
+
+
+def _yaw_error(obs: dict) -> float:
+    points = obs["object_points"].astype(np.float64)
+    rot, _ = kabsch(points, points + obs["goal_flow"].astype(np.float64))
+    return float(np.arctan2(rot[1, 0], rot[0, 0]))
+
+
+def _action(index: int, direction: np.ndarray) -> np.ndarray:
+    direction = np.asarray(direction, dtype=np.float64)
+    return np.r_[float(index), direction / np.linalg.norm(direction)].astype(np.float32)
+
+
+def _push_for(distance: float, towards: np.ndarray) -> np.ndarray:
+    """A direction that moves the contact ``distance`` horizontally along ``towards``
+    during the fixed stroke, by tilting the rest of the stroke upward."""
+    c = float(np.clip(distance / STROKE, 0.2, 1.0))
+    return np.r_[c * towards[:2], np.sqrt(1.0 - c * c)]
+
+
+def _pick(points: np.ndarray, mask: np.ndarray, score: np.ndarray) -> int | None:
+    idx = np.flatnonzero(mask)
+    if len(idx) == 0:
+        return None
+    return int(idx[np.argmin(score[idx])])
+
+
+def _horizontal(v: np.ndarray) -> np.ndarray:
+    h = np.array([v[0], v[1], 0.0])
+    n = np.linalg.norm(h)
+    return h / n if n > 1e-9 else h
+
+
+def planar_push(obs: dict, yaw_tol: float = np.deg2rad(8.0)) -> np.ndarray:
+    """Slide an upright object toward its target: turn it when the yaw error dominates,
+    otherwise push through its centre, low on its side."""
+    points = obs["object_points"].astype(np.float64)
+    normals = obs["object_normals"].astype(np.float64)
+    _, centre, shift = _pose_error(obs)
+    yaw = _yaw_error(obs)
+    height = points[:, 2].max()
+    side = np.abs(normals[:, 2]) < 0.3
+    low = points[:, 2] < 0.45 * height
+    rel = points[:, :2] - centre[:2]
+    push_dirs = -normals[:, :2]
+    lever = np.abs(rel[:, 0] * push_dirs[:, 1] - rel[:, 1] * push_dirs[:, 0])
+    radius = float(np.linalg.norm(rel, axis=1).max())
+    if abs(yaw) > yaw_tol and abs(yaw) * radius > np.linalg.norm(shift[:2]):
+        torque = rel[:, 0] * push_dirs[:, 1] - rel[:, 1] * push_dirs[:, 0]
+        ok = side & low & (np.sign(torque) == np.sign(yaw)) & (lever > 0.4 * radius)
+        i = _pick(points, ok, -lever + 0.5 * points[:, 2])
+        if i is not None:
+            travel = abs(yaw) * lever[i] * 0.8
+            return _action(i, _push_for(travel, _horizontal(-normals[i])))
+    direction = _horizontal(shift)
+    facing = side & low & (push_dirs @ direction[:2] > 0.85)
+    offset = np.abs(rel[:, 0] * direction[1] - rel[:, 1] * direction[0])
+    i = _pick(points, facing, offset + 0.3 * points[:, 2])
+    if i is None:
+        i = int(np.argmax(push_dirs @ direction[:2]))
+    return _action(i, _push_for(float(np.linalg.norm(shift[:2])), direction))
+
+
+POKE_ELEVATION = np.deg2rad(20.0)
+
+
+def poke_policy(obs: dict) -> np.ndarray:
+    """Tip the object up (push high on the face its z axis points out of, forward and
+    upward so that the finger follows the face as it rises), then place it."""
+    z_axis, centre, _ = _pose_error(obs)
+    if z_axis[2] > np.cos(np.deg2rad(25.0)):
+        return planar_push(obs)
+    points = obs["object_points"].astype(np.float64)
+    normals = obs["object_normals"].astype(np.float64)
+    u = _horizontal(z_axis)
+    on_face = normals @ u > 0.8
+    if not on_face.any():
+        on_face = normals @ u > 0.3
+    top = points[on_face, 2].max() if on_face.any() else points[:, 2].max()
+    lateral = np.abs((points[:, :2] - centre[:2]) @ np.array([-u[1], u[0]]))
+    i = _pick(points, on_face & (points[:, 2] > top - 0.006), lateral)
+    if i is None:
+        i = int(np.argmax(points[:, 2]))
+    return _action(i, -np.cos(POKE_ELEVATION) * u + np.r_[0.0, 0.0, np.sin(POKE_ELEVATION)])
+
+
+def _panel_normal(obs: dict, near_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inward normal (3,) and a point of the panel nearest to ``near_xy``."""
+    walls = obs["env_points"][obs["env_labels"] == WALL].astype(np.float64)
+    w = walls[np.argmin(np.linalg.norm(walls[:, :2] - near_xy, axis=1))]
+    close = walls[np.linalg.norm(walls[:, :2] - w[:2], axis=1) < 0.08]
+    # The panel's face direction is the principal axis of its nearby points.
+    xy = close[:, :2] - close[:, :2].mean(axis=0)
+    tangent = np.linalg.svd(xy, full_matrices=False)[2][0] if len(close) > 2 else np.array([1.0, 0.0])
+    normal = np.array([-tangent[1], tangent[0]])
+    if normal @ (near_xy - w[:2]) < 0:
+        normal = -normal
+    return np.r_[normal, 0.0], w
+
+
+def flip_policy(obs: dict) -> np.ndarray:
+    """Push the object to the panel by its target, then climb it up the panel."""
+    z_axis, centre, shift = _pose_error(obs)
+    if z_axis[2] > np.cos(np.deg2rad(25.0)):
+        return planar_push(obs)
+    points = obs["object_points"].astype(np.float64)
+    normals = obs["object_normals"].astype(np.float64)
+    target_xy = centre[:2] + shift[:2]
+    n, wall_point = _panel_normal(obs, target_xy)
+    gap = float(((points - wall_point) @ n).min())
+    away = normals @ n > 0.7
+    lateral = np.abs((points[:, :2] - centre[:2]) @ np.array([-n[1], n[0]]))
+    if gap > 0.012:
+        i = _pick(points, away & (points[:, 2] < 0.6 * points[:, 2].max()), lateral + points[:, 2])
+        if i is not None:
+            return _action(i, _push_for(gap + 0.01, -n))
+    i = _pick(points, away, points[:, 2] + 0.3 * lateral)
+    if i is None:
+        i = int(np.argmax(normals @ n))
+    return _action(i, -n)
+
+
+STRATEGIES: dict[str, Policy] = {"poke": poke_policy, "flip": flip_policy}
