@@ -1,0 +1,424 @@
+"""PointNet++ segmentation backbone in pure PyTorch (batch-first, CPU and CUDA).
+
+The network follows Qi et al. (2017) and the torch_geometric segmentation example that
+HACman builds on: set-abstraction (SA) levels that sample centres by farthest point
+sampling and group neighbours, an optional global level, then feature-propagation (FP)
+levels that interpolate coarse features back to finer points with inverse-distance
+weights over the 3 nearest neighbours.
+
+Two choices make it fast enough for RL on a CPU:
+
+* The sampling and grouping indices depend only on the point positions, so they are
+  computed once per observation batch (:meth:`PointNet2.plan`, a :class:`Geometry`) and
+  shared by every network that reads the same cloud (actor, critic and both targets).
+* The last FP level can be evaluated at a subset of the input points only (``query``):
+  the agents need per-point outputs at the selectable points (or at one chosen point),
+  never at the whole scene.
+
+Grouping is "k nearest neighbours inside a radius" (ball query whose members are the k
+closest, padded with the centre itself), and farthest point sampling starts from the point
+farthest from the centroid. Both depend on positions only, not on the order of the input,
+so per-point outputs follow a permutation of the input (up to exact distance ties).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class SetAbstractionConfig:
+    """One set-abstraction level.
+
+    ``ratio``: fraction of the level's input points kept as centres (farthest point
+    sampling); ``radius``: grouping radius in metres; ``k``: neighbours per centre;
+    ``mlp``: widths of the shared MLP applied to every (neighbour feature, offset) pair.
+    """
+
+    ratio: float
+    radius: float
+    k: int
+    mlp: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class PointNet2Config:
+    """Sizes of a PointNet++ segmentation network.
+
+    ``sa``: set-abstraction levels, fine to coarse. ``global_mlp``: widths of the global
+    level (one feature per cloud), or empty for none. ``fp``: feature-propagation MLP
+    widths, one per level, coarse to fine; the last one produces the per-point output,
+    so there are ``len(sa)`` of them (+1 with a global level) and ``fp[-1][-1]`` is
+    :attr:`out_dim`.
+    """
+
+    sa: tuple[SetAbstractionConfig, ...]
+    global_mlp: tuple[int, ...] = ()
+    fp: tuple[tuple[int, ...], ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        expected = len(self.sa) + (1 if self.global_mlp else 0)
+        if len(self.fp) != expected:
+            raise ValueError(
+                f"PointNet2Config needs {expected} feature-propagation levels "
+                f"(one per SA level plus the global one), got {len(self.fp)}"
+            )
+
+    @property
+    def out_dim(self) -> int:
+        return self.fp[-1][-1]
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PointNet2Config:
+        """Inverse of ``dataclasses.asdict`` (JSON turns tuples into lists)."""
+        return cls(
+            sa=tuple(
+                SetAbstractionConfig(
+                    ratio=float(s["ratio"]),
+                    radius=float(s["radius"]),
+                    k=int(s["k"]),
+                    mlp=tuple(int(w) for w in s["mlp"]),
+                )
+                for s in data["sa"]
+            ),
+            global_mlp=tuple(int(w) for w in data.get("global_mlp", ())),
+            fp=tuple(tuple(int(w) for w in level) for level in data["fp"]),
+        )
+
+
+# Close to HACman's (torch_geometric's pointnet2_segmentation): ~1.4 M parameters with
+# 9 input features, 128-d per point.
+PAPER = PointNet2Config(
+    sa=(
+        SetAbstractionConfig(ratio=0.2, radius=0.2, k=64, mlp=(64, 64, 128)),
+        SetAbstractionConfig(ratio=0.25, radius=0.4, k=64, mlp=(128, 128, 256)),
+    ),
+    global_mlp=(256, 512, 1024),
+    fp=((256, 256), (256, 128), (128, 128, 128)),
+)
+
+# As light as still learns the per-point tasks: ~0.1 M parameters, 64-d per point.
+CPU = PointNet2Config(
+    sa=(
+        SetAbstractionConfig(ratio=0.125, radius=0.1, k=16, mlp=(32, 64)),
+        SetAbstractionConfig(ratio=0.25, radius=0.3, k=16, mlp=(64, 128)),
+    ),
+    global_mlp=(128,),
+    fp=((128,), (64,), (64, 64)),
+)
+
+BACKBONES: dict[str, PointNet2Config] = {"paper": PAPER, "cpu": CPU}
+
+
+def square_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Pairwise squared distances ``(B, S, 3) x (B, N, 3) -> (B, S, N)``."""
+    d = (a * a).sum(-1, keepdim=True) + (b * b).sum(-1).unsqueeze(1) - 2.0 * a @ b.transpose(1, 2)
+    return d.clamp_min_(0.0)
+
+
+def farthest_point_sample(xyz: torch.Tensor, n_samples: int) -> torch.Tensor:
+    """Indices ``(B, n_samples)`` of farthest point sampling over ``xyz (B, N, 3)``.
+
+    Starts from the point farthest from the centroid, so that the sampled set does not
+    depend on the order of the points. One vectorised step per sample; the loop is over
+    samples, never over points or batch items.
+    """
+    b, n, _ = xyz.shape
+    if not 0 < n_samples <= n:
+        raise ValueError(f"n_samples must be in [1, {n}], got {n_samples}")
+    # Coordinates as three contiguous (B, N) planes and in-place ops: each step is a few
+    # passes over B * N floats with no (B, N, 3) temporaries.
+    planes = xyz.detach().permute(2, 0, 1).contiguous()
+    idx = torch.empty(b, n_samples, dtype=torch.long, device=xyz.device)
+    farthest = ((xyz - xyz.mean(1, keepdim=True)) ** 2).sum(-1).argmax(-1, keepdim=True)
+    min_dist = torch.full((b, n), float("inf"), dtype=xyz.dtype, device=xyz.device)
+    d = torch.empty_like(min_dist)
+    tmp = torch.empty_like(min_dist)
+    for i in range(n_samples):
+        idx[:, i : i + 1] = farthest
+        centre = torch.gather(planes, 2, farthest.expand(3, b, 1))
+        torch.sub(planes[0], centre[0], out=d).square_()
+        for axis in (1, 2):
+            d.add_(torch.sub(planes[axis], centre[axis], out=tmp).square_())
+        torch.minimum(min_dist, d, out=min_dist)
+        farthest = min_dist.argmax(-1, keepdim=True)
+    return idx
+
+
+def group_knn_in_radius(
+    centres: torch.Tensor, xyz: torch.Tensor, radius: float, k: int
+) -> torch.Tensor:
+    """Neighbour indices ``(B, S, k)`` into ``xyz (B, N, 3)`` for ``centres (B, S, 3)``.
+
+    The ``k`` nearest points; those farther than ``radius`` are replaced by the nearest one
+    (the centre itself when it is a point of ``xyz``), which max pooling then ignores.
+    """
+    k = min(k, xyz.shape[1])
+    d, idx = torch.topk(square_distance(centres, xyz), k, dim=-1, largest=False, sorted=True)
+    return torch.where(d > radius * radius, idx[..., :1], idx)
+
+
+def three_nn_weights(fine: torch.Tensor, coarse: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Indices and inverse-squared-distance weights ``(B, M, k)``, ``k = min(3, S)``.
+
+    For each of the ``fine (B, M, 3)`` points, its nearest ``coarse (B, S, 3)`` points.
+    """
+    k = min(3, coarse.shape[1])
+    d, idx = torch.topk(square_distance(fine, coarse), k, dim=-1, largest=False, sorted=True)
+    w = 1.0 / d.clamp_min(1e-10)
+    return idx, w / w.sum(-1, keepdim=True)
+
+
+def batched_gather(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """``x (B, N, C)`` at ``idx (B, *S)`` -> ``(B, *S, C)``."""
+    b, n, c = x.shape
+    offset = (torch.arange(b, device=idx.device) * n).view(b, *([1] * (idx.dim() - 1)))
+    flat = (idx + offset).reshape(-1)
+    return x.reshape(b * n, c).index_select(0, flat).view(*idx.shape, c)
+
+
+class Geometry(NamedTuple):
+    """Everything PointNet++ needs that depends on positions only.
+
+    ``xyz[l]``: positions of level ``l`` (level 0 = input, ``(B, N, 3)``; level ``l`` =
+    ``(B, S_l, 3)``); ``centres[l]``: indices ``(B, S_{l+1})`` of level ``l+1`` in level
+    ``l``; ``groups[l]``: neighbour indices ``(B, S_{l+1}, k)`` into level ``l``;
+    ``interp[l]``: 3-NN indices and weights ``(B, S_l, 3)`` from level ``l+1`` to ``l``.
+    """
+
+    xyz: list[torch.Tensor]
+    centres: list[torch.Tensor]
+    groups: list[torch.Tensor]
+    interp: list[tuple[torch.Tensor, torch.Tensor]]
+
+
+def _mlp(widths: list[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for w_in, w_out in zip(widths[:-1], widths[1:], strict=True):
+        layers += [nn.Linear(w_in, w_out), nn.ReLU()]
+    return nn.Sequential(*layers)
+
+
+class SetAbstraction(nn.Module):
+    """Shared MLP over ``(neighbour feature, neighbour - centre)`` pairs, max-pooled.
+
+    The first linear layer is split as ``W [f_j, p_j - p_c] = (W_f f_j + W_p p_j) - W_p p_c``
+    so that it runs once per input point instead of once per (centre, neighbour) pair.
+    """
+
+    def __init__(self, in_dim: int, widths: tuple[int, ...]) -> None:
+        super().__init__()
+        self.first = nn.Linear(in_dim + 3, widths[0])
+        self.rest = _mlp(list(widths))
+
+    def forward(
+        self, feats: torch.Tensor, xyz: torch.Tensor, centres: torch.Tensor, groups: torch.Tensor
+    ) -> torch.Tensor:
+        """``feats (B, N, C)``, ``xyz (B, N, 3)``, ``centres (B, S)``, ``groups (B, S, k)``
+        -> ``(B, S, widths[-1])``."""
+        w_pos = self.first.weight[:, -3:]
+        pos_term = xyz @ w_pos.T
+        per_point = nn.functional.linear(feats, self.first.weight[:, :-3], self.first.bias)
+        h = batched_gather(per_point + pos_term, groups) - batched_gather(pos_term, centres)[
+            :, :, None
+        ]
+        return self.rest(torch.relu(h)).max(dim=2).values
+
+
+class GlobalAbstraction(nn.Module):
+    """Shared MLP over ``(feature, position)`` of every point, max-pooled to one vector."""
+
+    def __init__(self, in_dim: int, widths: tuple[int, ...]) -> None:
+        super().__init__()
+        self.mlp = _mlp([in_dim + 3, *widths])
+
+    def forward(self, feats: torch.Tensor, xyz: torch.Tensor) -> torch.Tensor:
+        """``(B, S, C)``, ``(B, S, 3)`` -> ``(B, 1, widths[-1])``."""
+        return self.mlp(torch.cat([feats, xyz], dim=-1)).max(dim=1, keepdim=True).values
+
+
+class FeaturePropagation(nn.Module):
+    """Interpolated coarse features concatenated with the skip features, then an MLP."""
+
+    def __init__(self, coarse_dim: int, skip_dim: int, widths: tuple[int, ...]) -> None:
+        super().__init__()
+        self.mlp = _mlp([coarse_dim + skip_dim, *widths])
+
+    def forward(
+        self,
+        coarse: torch.Tensor,
+        skip: torch.Tensor,
+        interp: tuple[torch.Tensor, torch.Tensor] | None,
+    ) -> torch.Tensor:
+        """``coarse (B, S, C)``, ``skip (B, M, C_s)`` -> ``(B, M, widths[-1])``.
+
+        ``interp``: 3-NN indices and weights ``(B, M, 3)``; ``None`` broadcasts a single
+        coarse feature (the global level).
+        """
+        if interp is None:
+            up = coarse.expand(-1, skip.shape[1], -1)
+        else:
+            idx, w = interp
+            up = (batched_gather(coarse, idx) * w.unsqueeze(-1)).sum(dim=2)
+        return self.mlp(torch.cat([up, skip], dim=-1))
+
+
+Query = slice | torch.Tensor | None
+
+
+class PointNet2(nn.Module):
+    """PointNet++ segmentation: ``xyz (B, N, 3)``, ``feats (B, N, C)`` -> ``(B, M, out_dim)``.
+
+    ``M`` is ``N``, or the number of query points (see :meth:`forward`).
+    """
+
+    def __init__(self, in_dim: int, config: PointNet2Config) -> None:
+        super().__init__()
+        self.config = config
+        self.in_dim = in_dim
+        self.sa = nn.ModuleList()
+        dims = [in_dim]
+        for level in config.sa:
+            self.sa.append(SetAbstraction(dims[-1], level.mlp))
+            dims.append(level.mlp[-1])
+        self.global_sa = (
+            GlobalAbstraction(dims[-1], config.global_mlp) if config.global_mlp else None
+        )
+        coarse = config.global_mlp[-1] if config.global_mlp else dims[-1]
+        skips = dims[::-1] if config.global_mlp else dims[-2::-1]
+        self.fp = nn.ModuleList()
+        for skip, widths in zip(skips, config.fp, strict=True):
+            self.fp.append(FeaturePropagation(coarse, skip, widths))
+            coarse = widths[-1]
+
+    @property
+    def out_dim(self) -> int:
+        return self.config.out_dim
+
+    def plan(self, xyz: torch.Tensor) -> Geometry:
+        """Sampling, grouping and interpolation indices for ``xyz (B, N, 3)``."""
+        return plan_geometry(xyz, self.config)
+
+    def forward(
+        self,
+        xyz: torch.Tensor,
+        feats: torch.Tensor,
+        geometry: Geometry | None = None,
+        query: Query = None,
+    ) -> torch.Tensor:
+        """Per-point features ``(B, M, out_dim)``.
+
+        ``geometry``: from :meth:`plan` (computed here when ``None``); share it between
+        networks that read the same ``xyz``. ``query``: the input points whose outputs are
+        wanted: ``None`` (all, ``M = N``), a ``slice`` of point indices, or indices
+        ``(B, M)``.
+        """
+        if feats.shape[-1] != self.in_dim:
+            raise ValueError(f"expected {self.in_dim} input features, got {feats.shape[-1]}")
+        g = geometry if geometry is not None else self.plan(xyz)
+        levels = [feats]
+        for i, sa in enumerate(self.sa):
+            levels.append(sa(levels[-1], g.xyz[i], g.centres[i], g.groups[i]))
+        top = len(levels) - 1
+        if self.global_sa is not None:
+            coarse = self.global_sa(levels[top], g.xyz[top])
+            targets = range(top, -1, -1)
+        else:
+            coarse = levels[top]
+            targets = range(top - 1, -1, -1)
+        for fp, level in zip(self.fp, targets, strict=True):
+            # interp[l] maps level l+1 to level l; the global feature is broadcast instead.
+            interp = None if level == top else g.interp[level]
+            skip = levels[level]
+            if level == 0 and query is not None:
+                skip, interp = _select(skip, query), _select_interp(interp, query)
+            coarse = fp(coarse, skip, interp)
+        return coarse
+
+
+def _select(x: torch.Tensor, query: slice | torch.Tensor) -> torch.Tensor:
+    """Rows of ``x (B, N, ...)`` at ``query`` (a slice or indices ``(B, M)``)."""
+    if isinstance(query, slice):
+        return x[:, query]
+    if x.dim() == 2:
+        return torch.gather(x, 1, query)
+    b, n = x.shape[:2]
+    flat = x.reshape(b, n, -1)
+    out = batched_gather(flat, query)
+    return out.view(b, query.shape[1], *x.shape[2:])
+
+
+def _select_interp(
+    interp: tuple[torch.Tensor, torch.Tensor] | None, query: slice | torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor] | None:
+    if interp is None:
+        return None
+    return _select(interp[0], query), _select(interp[1], query)
+
+
+def plan_geometry(xyz: torch.Tensor, config: PointNet2Config) -> Geometry:
+    """See :class:`Geometry`; ``xyz (B, N, 3)``. No gradients flow through indices."""
+    with torch.no_grad():
+        levels, centres, groups, interp = [xyz], [], [], []
+        for level in config.sa:
+            pts = levels[-1]
+            n = max(1, round(level.ratio * pts.shape[1]))
+            c = farthest_point_sample(pts, n)
+            c_xyz = batched_gather(pts, c)
+            centres.append(c)
+            groups.append(group_knn_in_radius(c_xyz, pts, level.radius, level.k))
+            interp.append(three_nn_weights(pts, c_xyz))
+            levels.append(c_xyz)
+    return Geometry(xyz=levels, centres=centres, groups=groups, interp=interp)
+
+
+def geometry_indices(geometry: Geometry) -> dict[str, torch.Tensor]:
+    """The integer part of a :class:`Geometry`, by name (what a replay buffer stores)."""
+    out: dict[str, torch.Tensor] = {}
+    for level, (c, grp, (idx, _)) in enumerate(
+        zip(geometry.centres, geometry.groups, geometry.interp, strict=True)
+    ):
+        out[f"centres_{level}"] = c
+        out[f"groups_{level}"] = grp
+        out[f"interp_{level}"] = idx
+    return out
+
+
+def geometry_index_shapes(n_points: int, config: PointNet2Config) -> dict[str, tuple[int, ...]]:
+    """Per-cloud shapes of :func:`geometry_indices` for clouds of ``n_points`` points."""
+    shapes: dict[str, tuple[int, ...]] = {}
+    n = n_points
+    for level, sa in enumerate(config.sa):
+        s = max(1, round(sa.ratio * n))
+        shapes[f"centres_{level}"] = (s,)
+        shapes[f"groups_{level}"] = (s, min(sa.k, n))
+        shapes[f"interp_{level}"] = (n, min(3, s))
+        n = s
+    return shapes
+
+
+def geometry_from_indices(xyz: torch.Tensor, indices: dict[str, torch.Tensor]) -> Geometry:
+    """Rebuild a :class:`Geometry` of ``xyz (B, N, 3)`` from :func:`geometry_indices`.
+
+    Positions and interpolation weights are recomputed (cheap gathers), so only integers
+    need storing.
+    """
+    with torch.no_grad():
+        levels, centres, groups, interp = [xyz], [], [], []
+        level = 0
+        while f"centres_{level}" in indices:
+            c = indices[f"centres_{level}"].long()
+            coarse = batched_gather(levels[-1], c)
+            idx = indices[f"interp_{level}"].long()
+            d = ((levels[-1].unsqueeze(2) - batched_gather(coarse, idx)) ** 2).sum(-1)
+            w = 1.0 / d.clamp_min(1e-10)
+            centres.append(c)
+            groups.append(indices[f"groups_{level}"].long())
+            interp.append((idx, w / w.sum(-1, keepdim=True)))
+            levels.append(coarse)
+            level += 1
+    return Geometry(xyz=levels, centres=centres, groups=groups, interp=interp)
