@@ -7,10 +7,9 @@ is wrong, not the learner.
 
 * :func:`poke_policy`: tip the object up where it lies by pushing high on the face
   that must end on top (the pushed face rolls up), then place it with planar pushes.
-* :func:`flip_policy`: push the object against the panel next to the target, then push
-  low on the face away from the panel: the object climbs the panel, the face toward the
-  panel ends on top (the panel takes the reaction, so softness does not matter), then
-  place it with planar pushes.
+* :func:`flip_policy`: push the object to one object height off the panel next to the
+  target, then tip it over toward the panel, which catches it standing (the face away
+  from the panel ends on top), then place it with planar pushes.
 
 The object's pose relative to its target comes from the goal flow (Kabsch fit of the
 current points onto current + flow), its z axis from that rotation (the target has z
@@ -142,7 +141,8 @@ def _panel_normal(obs: dict, near_xy: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def flip_policy(obs: dict) -> np.ndarray:
-    """Push the object to the panel by its target, then climb it up the panel."""
+    """Bring the object to one height's distance from the panel by its target, then
+    tip it over toward the panel, which catches it standing."""
     z_axis, centre, shift = _pose_error(obs)
     if z_axis[2] > np.cos(np.deg2rad(25.0)):
         return planar_push(obs)
@@ -151,16 +151,23 @@ def flip_policy(obs: dict) -> np.ndarray:
     target_xy = centre[:2] + shift[:2]
     n, wall_point = _panel_normal(obs, target_xy)
     gap = float(((points - wall_point) @ n).min())
+    height = float(points[:, 2].max())
     away = normals @ n > 0.7
     lateral = np.abs((points[:, :2] - centre[:2]) @ np.array([-n[1], n[0]]))
-    if gap > 0.012:
-        i = _pick(points, away & (points[:, 2] < 0.6 * points[:, 2].max()), lateral + points[:, 2])
+    excess = gap - (height - FLIP_LANDING_SLACK)
+    if excess > FLIP_GAP_TOL:
+        i = _pick(points, away & (points[:, 2] < 0.5 * height), lateral + points[:, 2])
         if i is not None:
-            return _action(i, _push_for(gap + 0.01, -n))
-    i = _pick(points, away, points[:, 2] + 0.3 * lateral)
+            return _action(i, _push_for(excess, -n))
+    top = points[away, 2].max() if away.any() else height
+    i = _pick(points, away & (points[:, 2] > top - 0.006), lateral)
     if i is None:
         i = int(np.argmax(normals @ n))
-    return _action(i, -n)
+    return _action(i, -np.cos(POKE_ELEVATION) * n + np.r_[0.0, 0.0, np.sin(POKE_ELEVATION)])
+
+
+FLIP_LANDING_SLACK = 0.005
+FLIP_GAP_TOL = 0.015
 
 
 STRATEGIES: dict[str, Policy] = {"poke": poke_policy, "flip": flip_policy}

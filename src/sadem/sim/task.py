@@ -12,12 +12,13 @@ action type as the paper's suggested-pose rule (under Eq. 6) would:
   its centre moved by the tip's natural roll (half the old plus half the new footprint
   along the tip direction), then perturbed by ``poke_jitter_xy`` and
   ``poke_jitter_yaw`` so that the agent must also place it.
-* ``flip``: against the nearest *supporting* panel: one that the object's z axis
-  faces (within ``flip_facing``), since flipping against a panel turns the face
-  toward it up. Standing at ``flip_gap`` from the panel
-  (for a box: it turns in the plane until the face that goes up faces the panel, then
-  tips over against it), at the initial position's projection along the panel.
-  When no panel faces the z axis (z nearly vertical poses), the nearest panel is used.
+* ``flip``: against the nearest *supporting* panel. The object is tipped over
+  toward the panel, which catches it standing; the face that ends on top is the one
+  facing away from the panel, so a panel supports the flip when the object's z axis
+  points away from it (within ``flip_facing``). The target stands ``flip_gap`` off
+  the panel, turned in the plane so that its z axis faced the panel's normal squarely,
+  at the initial position's projection along the panel. When no panel supports it
+  (z nearly vertical), the nearest panel is used.
 
 Reward (Eq. 7): minus the mean distance between corresponding points of the object
 at its current and its target pose, over a fixed set of surface points. Success: the
@@ -118,21 +119,21 @@ def poke_target(obj: ObjectSpec, init: Pose, rng: np.random.Generator, cfg: Task
 
 
 def flip_target(obj: ObjectSpec, init: Pose, panels: tuple[Panel, ...], cfg: TaskConfig) -> Pose:
-    """Standing against the nearest panel that the object's z axis faces."""
+    """Standing against the nearest panel that the object's z axis points away from."""
     z0 = init.rot[:, 2][:2]
     xy0 = init.pos[:2]
     facing = [
         p
         for p in panels
-        if np.linalg.norm(z0) > 1e-6 and -(z0 / np.linalg.norm(z0)) @ np.asarray(p.normal) >= np.cos(cfg.flip_facing)
+        if np.linalg.norm(z0) > 1e-6 and (z0 / np.linalg.norm(z0)) @ np.asarray(p.normal) >= np.cos(cfg.flip_facing)
     ]
     panel = min(facing or panels, key=lambda p: float(p.distance(xy0)))
     normal = np.asarray(panel.normal)
     tangent = np.array([-normal[1], normal[0]])
-    # Turn in the plane until the face that goes up faces the panel squarely, then tip.
+    # Turn in the plane until the z axis points along the panel's normal, then tip.
     turn = 0.0
     if np.linalg.norm(z0) > 1e-6:
-        turn = float(wrap_angle(np.arctan2(-normal[1], -normal[0]) - np.arctan2(z0[1], z0[0])))
+        turn = float(wrap_angle(np.arctan2(normal[1], normal[0]) - np.arctan2(z0[1], z0[0])))
     rot = upright_rotation(rot_z(turn) @ init.rot)
     verts = np.asarray(obj.hull().vertices) @ rot.T
     depth = float(-(verts[:, :2] @ normal).min())
