@@ -6,6 +6,8 @@ point of every cloud in the batch; there is no loop over points.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -18,7 +20,7 @@ def mlp(widths: list[int]) -> nn.Sequential:
     for i, (w_in, w_out) in enumerate(zip(widths[:-1], widths[1:], strict=True)):
         layers.append(nn.Linear(w_in, w_out))
         if i < len(widths) - 2:
-            layers.append(nn.ReLU())
+            layers.append(nn.ReLU(inplace=True))
     return nn.Sequential(*layers)
 
 
@@ -59,19 +61,34 @@ class ActorHead(nn.Module):
 
 
 class QHead(nn.Module):
-    """Per-point Q-values of ``n_critics`` twin critics.
+    """Per-point Q-values of ``n_critics`` twin critics, evaluated as one ensemble.
 
     ``features (B, M, F)``, ``params (B, M, P)``, ``condition (B, D)`` (broadcast to every
-    point) -> ``(n_critics, B, M)``.
+    point) -> ``(n_critics, B, M)``. The twins share their input, so their first layers
+    are one matrix product and the later ones one batched product, instead of separate
+    small products per critic.
     """
 
     def __init__(
         self, in_dim: int, param_dim: int, cond_dim: int, hidden: tuple[int, ...], n_critics: int
     ) -> None:
         super().__init__()
-        self.q_networks = nn.ModuleList(
-            mlp([in_dim + param_dim + cond_dim, *hidden, 1]) for _ in range(n_critics)
-        )
+        if not hidden:
+            raise ValueError("QHead needs at least one hidden layer")
+        self.n_critics = n_critics
+        self.hidden = tuple(hidden)
+        self.first = nn.Linear(in_dim + param_dim + cond_dim, n_critics * hidden[0])
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for w_in, w_out in zip(hidden, (*hidden[1:], 1), strict=True):
+            # nn.Linear's default initialisation, once per critic.
+            bound = 1.0 / math.sqrt(w_in)
+            self.weights.append(
+                nn.Parameter(torch.empty(n_critics, w_in, w_out).uniform_(-bound, bound))
+            )
+            self.biases.append(
+                nn.Parameter(torch.empty(n_critics, 1, w_out).uniform_(-bound, bound))
+            )
 
     def forward(
         self,
@@ -82,6 +99,13 @@ class QHead(nn.Module):
     ) -> torch.Tensor:
         """``n``: evaluate only the first ``n`` critics (TD3's actor loss uses one)."""
         b, m, _ = features.shape
+        n = self.n_critics if n is None else n
         x = torch.cat([features, params, condition[:, None, :].expand(b, m, -1)], dim=-1)
-        nets = self.q_networks if n is None else self.q_networks[:n]
-        return torch.stack([q(x).squeeze(-1) for q in nets])
+        h0 = self.hidden[0]
+        h = nn.functional.linear(x, self.first.weight[: n * h0], self.first.bias[: n * h0])
+        h = h.view(b * m, n, h0).transpose(0, 1).relu()  # (n, B * M, h0)
+        for i, (w, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = torch.baddbmm(bias[:n], h, w[:n])
+            if i < len(self.weights) - 1:
+                h = h.relu()
+        return h.view(n, b, m)

@@ -101,14 +101,15 @@ PAPER = PointNet2Config(
     fp=((256, 256), (256, 128), (128, 128, 128)),
 )
 
-# As light as still learns the per-point tasks: ~0.1 M parameters, 64-d per point.
+# As light as still learns the per-point tasks: ~25 k parameters, 32-d per point. Sized
+# so that Table 1's 2 critic updates per env step reach >= 10 env steps/s on 2 CPU cores.
 CPU = PointNet2Config(
     sa=(
-        SetAbstractionConfig(ratio=0.125, radius=0.1, k=16, mlp=(32, 64)),
-        SetAbstractionConfig(ratio=0.25, radius=0.3, k=16, mlp=(64, 128)),
+        SetAbstractionConfig(ratio=0.125, radius=0.1, k=16, mlp=(16, 32)),
+        SetAbstractionConfig(ratio=0.25, radius=0.3, k=16, mlp=(32, 64)),
     ),
-    global_mlp=(128,),
-    fp=((128,), (64,), (64, 64)),
+    global_mlp=(64,),
+    fp=((64,), (32,), (32,)),
 )
 
 BACKBONES: dict[str, PointNet2Config] = {"paper": PAPER, "cpu": CPU}
@@ -199,7 +200,7 @@ class Geometry(NamedTuple):
 def _mlp(widths: list[int]) -> nn.Sequential:
     layers: list[nn.Module] = []
     for w_in, w_out in zip(widths[:-1], widths[1:], strict=True):
-        layers += [nn.Linear(w_in, w_out), nn.ReLU()]
+        layers += [nn.Linear(w_in, w_out), nn.ReLU(inplace=True)]
     return nn.Sequential(*layers)
 
 
@@ -223,10 +224,11 @@ class SetAbstraction(nn.Module):
         w_pos = self.first.weight[:, -3:]
         pos_term = xyz @ w_pos.T
         per_point = nn.functional.linear(feats, self.first.weight[:, :-3], self.first.bias)
-        h = batched_gather(per_point + pos_term, groups) - batched_gather(pos_term, centres)[
-            :, :, None
-        ]
-        return self.rest(torch.relu(h)).max(dim=2).values
+        h = (
+            batched_gather(per_point + pos_term, groups)
+            - batched_gather(pos_term, centres)[:, :, None]
+        )
+        return self.rest(h.relu_()).max(dim=2).values
 
 
 class GlobalAbstraction(nn.Module):

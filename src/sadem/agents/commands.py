@@ -1,0 +1,211 @@
+"""``sadem train low``, ``sadem eval low`` and ``sadem bench train``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from sadem.agents.config import PRESETS
+from sadem.agents.training import (
+    ENV_ID,
+    RunConfig,
+    atomic_write_text,
+    env_factory,
+    evaluate,
+    latest_checkpoint,
+    load_run_config,
+    train,
+)
+
+
+def add_commands(subparsers: argparse._SubParsersAction) -> None:
+    train_p = subparsers.add_parser("train", help="train an agent")
+    train_sub = train_p.add_subparsers(dest="target", required=True)
+    low = train_sub.add_parser("low", help="train the low-level agent (HybridTD3)")
+    low.add_argument("--preset", default="cpu", choices=sorted(PRESETS))
+    low.add_argument("--objects", default="single", help="single | cuboid | train | unseen")
+    low.add_argument("--stiffness", default="mixed", help="rigid | soft | mixed")
+    low.add_argument("--action-type", default="mixed", help="poke | flip | mixed")
+    low.add_argument("--layout", default="random", help="fixed | random")
+    low.add_argument("--total-steps", type=int, default=100_000)
+    low.add_argument("--seed", type=int, default=0)
+    low.add_argument("--out", type=Path, default=None, help="run directory (new run)")
+    low.add_argument("--n-envs", type=int, default=1)
+    low.add_argument("--checkpoint-every", type=int, default=10_000)
+    low.add_argument("--eval-every", type=int, default=10_000)
+    low.add_argument("--eval-episodes", type=int, default=20)
+    low.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR")
+    low.add_argument("--env", default=ENV_ID, help=argparse.SUPPRESS)
+    low.add_argument("--no-progress", action="store_true")
+    low.set_defaults(func=_train_low)
+
+    eval_p = subparsers.add_parser("eval", help="evaluate an agent")
+    eval_sub = eval_p.add_subparsers(dest="target", required=True)
+    ev = eval_sub.add_parser("low", help="evaluate a low-level checkpoint")
+    ev.add_argument("--checkpoint", type=Path, required=True, help="model .zip or run directory")
+    ev.add_argument("--preset", default=None, choices=sorted(PRESETS), help="expected preset")
+    ev.add_argument("--objects", default="single")
+    ev.add_argument("--stiffness", default="mixed")
+    ev.add_argument("--action-type", default="mixed")
+    ev.add_argument("--layout", default="random")
+    ev.add_argument("--episodes", type=int, default=100)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--out", type=Path, default=None, help="JSON result file")
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument("--env", default=ENV_ID, help=argparse.SUPPRESS)
+    ev.set_defaults(func=_eval_low)
+
+
+def add_bench_commands(bench_subparsers: argparse._SubParsersAction) -> None:
+    b = bench_subparsers.add_parser("train", help="training speed of the hybrid TD3 agent")
+    b.add_argument("--preset", action="append", choices=sorted(PRESETS), default=None)
+    b.add_argument("--env", default="auto", help=f"auto | {ENV_ID} | synthetic")
+    b.add_argument("--n-envs", type=int, default=1)
+    b.add_argument("--steps", type=int, default=100, help="env steps timed per preset")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=_bench_train)
+
+
+def _positive(name: str, value: int) -> None:
+    if value <= 0:
+        raise ValueError(f"{name} must be positive, got {value}")
+
+
+def _train_low(args: argparse.Namespace) -> int:
+    for name in ("total_steps", "n_envs", "checkpoint_every"):
+        _positive(f"--{name.replace('_', '-')}", getattr(args, name))
+    run = RunConfig(
+        preset=args.preset,
+        objects=args.objects,
+        stiffness=args.stiffness,
+        action_type=args.action_type,
+        layout=args.layout,
+        total_steps=args.total_steps,
+        seed=args.seed,
+        n_envs=args.n_envs,
+        checkpoint_every=args.checkpoint_every,
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        env=args.env,
+    )
+    if args.resume is not None:
+        if not args.resume.is_dir():
+            raise FileNotFoundError(f"run directory {args.resume} does not exist")
+        run_dir, resume = args.resume, True
+    else:
+        if args.out is None:
+            raise ValueError("give --out RUN_DIR for a new run, or --resume RUN_DIR")
+        run_dir, resume = args.out, False
+    train(run, run_dir, resume=resume, progress=not args.no_progress)
+    print(f"run saved in {run_dir}")
+    return 0
+
+
+def _resolve_checkpoint(path: Path) -> Path:
+    if path.is_dir():
+        return latest_checkpoint(path)[0]
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    return path
+
+
+def load_low_level(path: Path, preset: str | None = None) -> Any:
+    """Load a low-level checkpoint; a wrong preset or a foreign file raises ValueError."""
+    from sadem.agents.td3 import HybridTD3
+
+    ckpt = _resolve_checkpoint(path)
+    if not zipfile.is_zipfile(ckpt):
+        raise ValueError(f"{ckpt} is not a Stable-Baselines3 checkpoint (not a zip file)")
+    with zipfile.ZipFile(ckpt) as zf:
+        data = json.loads(zf.read("data")) if "data" in zf.namelist() else {}
+    policy_class = data.get("policy_class", {}).get(":serialized:", "")
+    if "preset" not in data or not policy_class:
+        raise ValueError(f"{ckpt} is not a sadem low-level (HybridTD3) checkpoint")
+    if preset is not None and data["preset"] != preset:
+        raise ValueError(
+            f"checkpoint {ckpt} was trained with preset {data['preset']!r}, not {preset!r}"
+        )
+    return HybridTD3.load(ckpt, device="cpu")
+
+
+def _eval_low(args: argparse.Namespace) -> int:
+    _positive("--episodes", args.episodes)
+    model = load_low_level(args.checkpoint, args.preset)
+    space = model.observation_space
+    from sadem.agents.config import get_preset
+
+    agent = get_preset(
+        model.preset,
+        n_object_points=space["object_points"].shape[0],
+        n_env_points=space["env_points"].shape[0],
+    )
+    run = RunConfig(
+        preset=model.preset,
+        objects=args.objects,
+        stiffness=args.stiffness,
+        action_type=args.action_type,
+        layout=args.layout,
+        env=args.env,
+    )
+    result = evaluate(model, env_factory(run, agent), args.episodes, args.seed, not args.json)
+    result.update(
+        checkpoint=str(args.checkpoint),
+        objects=args.objects,
+        stiffness=args.stiffness,
+        action_type=args.action_type,
+        seed=args.seed,
+    )
+    ckpt = _resolve_checkpoint(args.checkpoint)
+    out = args.out or ckpt.with_name(
+        f"eval_{ckpt.stem}_{args.objects}_{args.stiffness}_{args.action_type}_s{args.seed}.json"
+    )
+    atomic_write_text(out, json.dumps(result, indent=2))
+    summary = {k: v for k, v in result.items() if k != "records"}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(format_table(summary))
+        print(f"written: {out}")
+    return 0
+
+
+def format_table(result: dict[str, Any]) -> str:
+    def pct(v: float | None) -> str:
+        return "-" if v is None else f"{100 * v:.1f} %"
+
+    rows = [
+        ("episodes", str(result["episodes"])),
+        ("success rate", pct(result["success_rate"])),
+        ("success rate (rigid)", pct(result["success_rate_rigid"])),
+        ("success rate (soft)", pct(result["success_rate_soft"])),
+        ("mean steps", f"{result['mean_steps']:.2f}"),
+        ("mean final distance", f"{100 * result['mean_final_distance']:.2f} cm"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def _bench_train(args: argparse.Namespace) -> int:
+    from sadem.agents.bench import bench_train, format_bench
+
+    _positive("--steps", args.steps)
+    result = bench_train(
+        presets=args.preset or ["cpu", "paper"],
+        env=args.env,
+        n_envs=args.n_envs,
+        steps=args.steps,
+        progress=not args.json,
+    )
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(format_bench(result))
+    sys.stdout.flush()
+    return 0
+
+
+__all__ = ["add_bench_commands", "add_commands", "load_low_level", "load_run_config"]

@@ -1,0 +1,126 @@
+"""Agent presets (frozen dataclasses, chosen by name) and the model factory."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+from sadem.agents.hybrid import LOW_LEVEL_SPEC, ObservationSpec
+from sadem.nets.pointnet2 import CPU, PAPER, PointNet2Config
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Everything that defines a hybrid TD3 agent; Table 1 (low level) by default.
+
+    ``n_object_points`` / ``n_env_points`` are the cloud sizes the preset asks of the
+    environment (the networks read the actual sizes from the observation space).
+    """
+
+    name: str
+    backbone: PointNet2Config
+    actor_hidden: tuple[int, ...]
+    critic_hidden: tuple[int, ...]
+    n_object_points: int = 256
+    n_env_points: int = 256
+    spec: ObservationSpec = LOW_LEVEL_SPEC
+    param_kind: str = "unit"
+    condition_actor: bool = False
+    batch_size: int = 64
+    learning_rate: float = 1e-4
+    gamma: float = 0.99
+    tau: float = 0.005
+    critic_updates_per_step: float = 2.0
+    actor_updates_per_step: float = 0.5
+    learning_starts: int = 10_000
+    softmax_lambda: float = 0.1
+    epsilon: float = 0.0
+    exploration_noise: float = 0.1
+    target_policy_noise: float = 0.2
+    target_noise_clip: float = 0.5
+    buffer_size: int = 100_000
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> AgentConfig:
+        fields = dict(data)
+        fields["backbone"] = PointNet2Config.from_dict(fields["backbone"])
+        fields["spec"] = ObservationSpec.from_dict(fields["spec"])
+        fields["actor_hidden"] = tuple(fields["actor_hidden"])
+        fields["critic_hidden"] = tuple(fields["critic_hidden"])
+        return cls(**fields)
+
+
+PRESETS: dict[str, AgentConfig] = {
+    # HACman-sized backbone: for a GPU, or patience.
+    "paper": AgentConfig(
+        name="paper", backbone=PAPER, actor_hidden=(128, 128), critic_hidden=(128, 128)
+    ),
+    # Light enough for >= 10 env steps/s at Table 1's update ratio on 2 CPU cores.
+    "cpu": AgentConfig(
+        name="cpu",
+        backbone=CPU,
+        actor_hidden=(32,),
+        critic_hidden=(32,),
+        n_object_points=128,
+        n_env_points=128,
+    ),
+}
+
+
+def get_preset(name: str, **overrides: Any) -> AgentConfig:
+    """A preset by name, with optional field overrides. Unknown names raise ValueError."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; expected one of {sorted(PRESETS)}")
+    return replace(PRESETS[name], **overrides) if overrides else PRESETS[name]
+
+
+def policy_kwargs(config: AgentConfig) -> dict[str, Any]:
+    """``policy_kwargs`` for :class:`~sadem.agents.td3.HybridPolicy` (JSON-serialisable)."""
+    return {
+        "backbone": asdict(config.backbone),
+        "spec": asdict(config.spec),
+        "actor_hidden": list(config.actor_hidden),
+        "critic_hidden": list(config.critic_hidden),
+        "param_kind": config.param_kind,
+        "softmax_lambda": config.softmax_lambda,
+        "condition_actor": config.condition_actor,
+    }
+
+
+def make_model(
+    config: AgentConfig,
+    env: Any,
+    seed: int | None = None,
+    tensorboard_log: str | None = None,
+    verbose: int = 0,
+    device: str = "auto",
+) -> Any:
+    """A fresh :class:`~sadem.agents.td3.HybridTD3` for ``config`` on ``env``."""
+    from sadem.agents.td3 import HybridTD3
+
+    model = HybridTD3(
+        "HybridPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts,
+        batch_size=config.batch_size,
+        tau=config.tau,
+        gamma=config.gamma,
+        critic_updates_per_step=config.critic_updates_per_step,
+        actor_updates_per_step=config.actor_updates_per_step,
+        epsilon=config.epsilon,
+        exploration_noise=config.exploration_noise,
+        target_policy_noise=config.target_policy_noise,
+        target_noise_clip=config.target_noise_clip,
+        policy_kwargs=policy_kwargs(config),
+        tensorboard_log=tensorboard_log,
+        verbose=verbose,
+        seed=seed,
+        device=device,
+    )
+    model.preset = config.name
+    return model

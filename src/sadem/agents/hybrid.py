@@ -1,0 +1,333 @@
+"""Per-point actor and critic maps of the hybrid discrete-continuous agents (Sec. IV-A..C).
+
+Observation contract
+--------------------
+An agent reads a ``gymnasium.spaces.Dict`` observation described by an
+:class:`ObservationSpec`. The spec names, by observation key:
+
+* one or more **clouds**, each a ``Box (N_k, 3)`` of positions (metres, one frame for all
+  clouds) with optional per-point feature keys (``Box (N_k, C)`` or ``Box (N_k,)``) and a
+  segment id (optionally plus an integer-valued ``Box (N_k,)`` label key, e.g. 0 = plane,
+  1 = wall), one-hot encoded;
+* which cloud holds the **selectable points** (the discrete part of the action), and
+  optionally a ``Box (N_sel,)`` mask key (1 = selectable, 0 = not);
+* **condition** keys fed to the critic only, broadcast to every point (``Discrete(n)``,
+  one-hot encoded, or a flat ``Box``).
+
+The clouds are concatenated into one scene cloud ``(B, N, 3)`` with per-point features
+``(B, N, C)``; ``C`` is the total width of all feature keys plus the number of segments
+(a cloud's columns for keys it lacks are zero). The action is a ``Box (1 + P,)``:
+``a[0]`` the index of the chosen point in the selectable cloud, ``a[1:]`` its ``P``
+continuous parameters. :data:`LOW_LEVEL_SPEC` is the low-level agent's contract
+(``sadem/Manipulate-v0``): the object cloud with goal flow and normals (selectable), the
+environment cloud with plane/wall labels, conditioned on the action type. A high-level
+agent uses the same maps with the plane subset of the environment cloud as selectable
+points (a mask key) and ``P = 4``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import torch
+from gymnasium import spaces
+from torch import nn
+
+from sadem.nets.heads import ActorHead, QHead
+from sadem.nets.pointnet2 import Geometry, PointNet2, PointNet2Config
+
+
+@dataclass(frozen=True)
+class CloudSpec:
+    """One point cloud of the observation (see the module docstring)."""
+
+    points: str
+    features: tuple[str, ...] = ()
+    segment: int = 0
+    label: str | None = None
+
+
+@dataclass(frozen=True)
+class ObservationSpec:
+    """Which observation keys an agent reads, and how (see the module docstring)."""
+
+    clouds: tuple[CloudSpec, ...]
+    selectable: int = 0
+    select_mask: str | None = None
+    conditions: tuple[str, ...] = ()
+    n_segments: int = 1
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ObservationSpec:
+        """Inverse of ``dataclasses.asdict`` (JSON turns tuples into lists)."""
+        return cls(
+            clouds=tuple(
+                CloudSpec(
+                    points=c["points"],
+                    features=tuple(c.get("features", ())),
+                    segment=int(c.get("segment", 0)),
+                    label=c.get("label"),
+                )
+                for c in data["clouds"]
+            ),
+            selectable=int(data.get("selectable", 0)),
+            select_mask=data.get("select_mask"),
+            conditions=tuple(data.get("conditions", ())),
+            n_segments=int(data.get("n_segments", 1)),
+        )
+
+
+LOW_LEVEL_SPEC = ObservationSpec(
+    clouds=(
+        CloudSpec("object_points", ("goal_flow", "object_normals"), segment=0),
+        CloudSpec("env_points", (), segment=1, label="env_labels"),
+    ),
+    selectable=0,
+    conditions=("action_type",),
+    n_segments=3,
+)
+
+
+@dataclass(frozen=True)
+class SceneLayout:
+    """Sizes and column offsets of the scene an :class:`ObservationSpec` builds."""
+
+    spec: ObservationSpec
+    cloud_sizes: tuple[int, ...]
+    feature_columns: dict[str, tuple[int, int]] = field(default_factory=dict)
+    feature_dim: int = 0
+    cond_dims: tuple[int, ...] = ()
+
+    @property
+    def n_points(self) -> int:
+        return sum(self.cloud_sizes)
+
+    @property
+    def selectable(self) -> slice:
+        start = sum(self.cloud_sizes[: self.spec.selectable])
+        return slice(start, start + self.cloud_sizes[self.spec.selectable])
+
+    @property
+    def n_selectable(self) -> int:
+        return self.cloud_sizes[self.spec.selectable]
+
+    @property
+    def in_dim(self) -> int:
+        return self.feature_dim + self.spec.n_segments
+
+    @property
+    def cond_dim(self) -> int:
+        return sum(self.cond_dims)
+
+
+def scene_layout(spec: ObservationSpec, space: spaces.Space) -> SceneLayout:
+    """Check ``space`` against ``spec`` and compute the scene layout.
+
+    Raises ``ValueError`` naming the missing key or the bad shape.
+    """
+    if not isinstance(space, spaces.Dict):
+        raise ValueError(f"the observation space must be a gymnasium.spaces.Dict, got {space}")
+
+    def box(key: str) -> spaces.Box:
+        if key not in space.spaces:
+            raise ValueError(f"observation key {key!r} missing; the space has {list(space.spaces)}")
+        sub = space.spaces[key]
+        if not isinstance(sub, spaces.Box):
+            raise ValueError(f"observation key {key!r} must be a Box, got {sub}")
+        return sub
+
+    sizes, columns, width = [], {}, 0
+    for cloud in spec.clouds:
+        pts = box(cloud.points)
+        if len(pts.shape) != 2 or pts.shape[1] != 3:
+            raise ValueError(f"{cloud.points!r} must have shape (N, 3), got {pts.shape}")
+        n = pts.shape[0]
+        sizes.append(n)
+        for key in (*cloud.features, *([cloud.label] if cloud.label else [])):
+            sub = box(key)
+            if sub.shape[0] != n or len(sub.shape) > 2:
+                raise ValueError(f"{key!r} must have shape ({n},) or ({n}, C), got {sub.shape}")
+        for key in cloud.features:
+            if key not in columns:
+                c = 1 if len(space.spaces[key].shape) == 1 else space.spaces[key].shape[1]
+                columns[key] = (width, width + c)
+                width += c
+    if not 0 <= spec.selectable < len(spec.clouds):
+        raise ValueError(f"selectable cloud index {spec.selectable} out of range")
+    if spec.select_mask is not None and box(spec.select_mask).shape != (sizes[spec.selectable],):
+        raise ValueError(f"{spec.select_mask!r} must have shape ({sizes[spec.selectable]},)")
+    cond_dims = []
+    for key in spec.conditions:
+        if key not in space.spaces:
+            raise ValueError(f"observation key {key!r} missing; the space has {list(space.spaces)}")
+        sub = space.spaces[key]
+        if isinstance(sub, spaces.Discrete):
+            cond_dims.append(int(sub.n))
+        elif isinstance(sub, spaces.Box):
+            cond_dims.append(int(torch.Size(sub.shape).numel()))
+        else:
+            raise ValueError(f"condition key {key!r} must be Discrete or Box, got {sub}")
+    return SceneLayout(spec, tuple(sizes), columns, width, tuple(cond_dims))
+
+
+class Scene(NamedTuple):
+    """A batch of scene clouds ready for the maps.
+
+    ``xyz (B, N, 3)``, ``feats (B, N, C)``, ``cond (B, D)``, ``mask (B, M)`` bool over the
+    selectable points or ``None`` (all selectable), ``geometry`` for the backbones.
+    """
+
+    xyz: torch.Tensor
+    feats: torch.Tensor
+    cond: torch.Tensor
+    mask: torch.Tensor | None
+    geometry: Geometry
+
+
+def scene_xyz(obs: dict[str, torch.Tensor], layout: SceneLayout) -> torch.Tensor:
+    """The scene positions ``(B, N, 3)``: the clouds of ``obs`` concatenated."""
+    return torch.cat([obs[c.points].float() for c in layout.spec.clouds], dim=1)
+
+
+def build_scene(obs: dict[str, torch.Tensor], layout: SceneLayout, geometry: Geometry) -> Scene:
+    """Assemble a :class:`Scene` from a batch of observations (tensors, batch first)."""
+    spec = layout.spec
+    xyz = scene_xyz(obs, layout)
+    b = xyz.shape[0]
+    parts = []
+    for cloud, n in zip(spec.clouds, layout.cloud_sizes, strict=True):
+        feats = xyz.new_zeros(b, n, layout.feature_dim)
+        for key in cloud.features:
+            lo, hi = layout.feature_columns[key]
+            feats[:, :, lo:hi] = obs[key].float().reshape(b, n, hi - lo)
+        segment = torch.full((b, n), cloud.segment, dtype=torch.long, device=xyz.device)
+        if cloud.label is not None:
+            segment = segment + obs[cloud.label].reshape(b, n).round().long()
+        onehot = nn.functional.one_hot(segment.clamp(0, spec.n_segments - 1), spec.n_segments)
+        parts.append(torch.cat([feats, onehot.to(xyz.dtype)], dim=-1))
+    conds = []
+    for key, dim in zip(spec.conditions, layout.cond_dims, strict=True):
+        value = obs[key]
+        if value.dtype.is_floating_point and value.reshape(b, -1).shape[1] == dim:
+            conds.append(value.reshape(b, dim).float())
+        else:
+            conds.append(nn.functional.one_hot(value.reshape(b, -1)[:, 0].long(), dim).float())
+    cond = torch.cat(conds, dim=-1) if conds else xyz.new_zeros(b, 0)
+    mask = None
+    if spec.select_mask is not None:
+        mask = obs[spec.select_mask].reshape(b, -1) > 0.5
+    return Scene(xyz, torch.cat(parts, dim=1), cond, mask, geometry)
+
+
+def _query(layout: SceneLayout, index: torch.Tensor | None) -> slice | torch.Tensor:
+    """Scene rows of all selectable points, or of selectable-point indices ``(B, M)``."""
+    return layout.selectable if index is None else index + layout.selectable.start
+
+
+class ActorMap(nn.Module):
+    """Continuous parameters for every selectable point: the actor map of Fig. 4-5.
+
+    ``forward(scene, index=None) -> (B, M, P)``; ``index (B, M)`` restricts the output to
+    those selectable points.
+    """
+
+    def __init__(
+        self,
+        layout: SceneLayout,
+        backbone: PointNet2Config,
+        param_dim: int,
+        hidden: tuple[int, ...],
+        kind: str,
+        conditioned: bool = False,
+    ) -> None:
+        super().__init__()
+        self.layout = layout
+        self.conditioned = conditioned
+        self.backbone = PointNet2(layout.in_dim, backbone)
+        extra = layout.cond_dim if conditioned else 0
+        self.head = ActorHead(self.backbone.out_dim + extra, param_dim, hidden, kind)
+
+    def forward(self, scene: Scene, index: torch.Tensor | None = None) -> torch.Tensor:
+        f = self.backbone(scene.xyz, scene.feats, scene.geometry, _query(self.layout, index))
+        if self.conditioned:
+            f = torch.cat([f, scene.cond[:, None, :].expand(-1, f.shape[1], -1)], dim=-1)
+        return self.head(f)
+
+
+class CriticMap(nn.Module):
+    """Twin per-point critics on one backbone: the critic map of Fig. 4-5.
+
+    The critic features of a point are concatenated with that point's parameters and the
+    condition (the action type) and scored by each Q-network.
+    """
+
+    def __init__(
+        self,
+        layout: SceneLayout,
+        backbone: PointNet2Config,
+        param_dim: int,
+        hidden: tuple[int, ...],
+        n_critics: int = 2,
+    ) -> None:
+        super().__init__()
+        self.layout = layout
+        self.backbone = PointNet2(layout.in_dim, backbone)
+        self.head = QHead(self.backbone.out_dim, param_dim, layout.cond_dim, hidden, n_critics)
+
+    def features(self, scene: Scene, index: torch.Tensor | None = None) -> torch.Tensor:
+        """Per-point critic features ``(B, M, F)`` (all selectable points, or ``index``)."""
+        return self.backbone(scene.xyz, scene.feats, scene.geometry, _query(self.layout, index))
+
+    def forward(
+        self,
+        scene: Scene,
+        params: torch.Tensor,
+        index: torch.Tensor | None = None,
+        features: torch.Tensor | None = None,
+        n: int | None = None,
+    ) -> torch.Tensor:
+        """Q-values ``(n_critics, B, M)`` of ``params (B, M, P)`` at the same points."""
+        f = self.features(scene, index) if features is None else features
+        return self.head(f, params, scene.cond, n)
+
+
+def selection_logits(q: torch.Tensor, lam: float, mask: torch.Tensor | None) -> torch.Tensor:
+    """``lam * q`` over ``(B, M)`` points, ``-inf`` where not selectable."""
+    logits = lam * q
+    return logits if mask is None else logits.masked_fill(~mask, float("-inf"))
+
+
+def selection_probs(q: torch.Tensor, lam: float, mask: torch.Tensor | None) -> torch.Tensor:
+    """mu(p_i | s) = softmax(lam * q) over the selectable points, ``(B, M)`` (Eq. 3)."""
+    return torch.softmax(selection_logits(q, lam, mask), dim=-1)
+
+
+def expected_q(q: torch.Tensor, lam: float, mask: torch.Tensor | None) -> torch.Tensor:
+    """E_{p_i ~ mu}[q_i], ``(B,)``: the bootstrap value of Eq. 4."""
+    p = selection_probs(q, lam, mask)
+    return (p * q.masked_fill(p == 0, 0.0)).sum(-1)
+
+
+def select_points(
+    q: torch.Tensor,
+    lam: float,
+    mask: torch.Tensor | None,
+    deterministic: bool,
+    epsilon: float = 0.0,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """Indices ``(B,)``: argmax of ``q (B, M)``, or a draw from softmax(lam q).
+
+    With ``epsilon > 0`` a draw is replaced, with that probability, by a uniform draw over
+    the selectable points.
+    """
+    logits = selection_logits(q, 1.0 if deterministic else lam, mask)
+    if deterministic:
+        return logits.argmax(-1)
+    probs = torch.softmax(logits, dim=-1)
+    if epsilon > 0:
+        uniform = torch.ones_like(probs) if mask is None else mask.to(probs.dtype)
+        uniform = uniform / uniform.sum(-1, keepdim=True)
+        probs = (1 - epsilon) * probs + epsilon * uniform
+    return torch.multinomial(probs, 1, generator=generator).squeeze(-1)

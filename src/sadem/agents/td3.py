@@ -1,0 +1,516 @@
+"""HybridTD3: the per-point hybrid discrete-continuous TD3 of SA-DEM, on Stable-Baselines3.
+
+Users get SB3's ``learn / save / load / predict``, callbacks, VecEnvs and TensorBoard
+logging. What differs from SB3's TD3:
+
+* the policy (:class:`HybridPolicy`) holds per-point actor and critic maps; an action is
+  ``[point index, continuous parameters...]`` (see :mod:`sadem.agents.hybrid` for the
+  observation contract);
+* a point is drawn from softmax(lambda q) while training (optionally mixed with epsilon
+  uniform) and taken by argmax in evaluation (``predict(deterministic=True)``); Gaussian
+  exploration noise perturbs the chosen point's parameters;
+* the critic target is Eq. 4 (expectation under the target softmax of the min of the twin
+  target critics, with target policy smoothing) and the actor loss Eq. 3 (softmax-weighted
+  per-point DPG);
+* update ratios are per environment transition, as in Table 1: ``critic_updates_per_step``
+  (2) and ``actor_updates_per_step`` (0.5);
+* the replay buffer (:class:`HybridReplayBuffer`) stores, with every observation, the
+  PointNet++ sampling and grouping indices, computed once when the transition is stored,
+  so training never runs farthest point sampling.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import DictReplayBuffer
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.td3.td3 import TD3
+from torch.nn import functional as F
+
+from sadem.agents.hybrid import (
+    LOW_LEVEL_SPEC,
+    ActorMap,
+    CriticMap,
+    ObservationSpec,
+    Scene,
+    SceneLayout,
+    build_scene,
+    expected_q,
+    scene_layout,
+    scene_xyz,
+    select_points,
+    selection_probs,
+)
+from sadem.nets.heads import clip_params
+from sadem.nets.pointnet2 import (
+    BACKBONES,
+    Geometry,
+    PointNet2Config,
+    geometry_from_indices,
+    geometry_index_shapes,
+    geometry_indices,
+    plan_geometry,
+)
+
+
+def resolve_backbone(backbone: str | dict | PointNet2Config) -> PointNet2Config:
+    """A backbone by preset name (``"paper"``, ``"cpu"``), as a dict, or as a config."""
+    if isinstance(backbone, PointNet2Config):
+        return backbone
+    if isinstance(backbone, dict):
+        return PointNet2Config.from_dict(backbone)
+    if backbone not in BACKBONES:
+        raise ValueError(f"unknown backbone {backbone!r}; expected one of {sorted(BACKBONES)}")
+    return BACKBONES[backbone]
+
+
+def resolve_spec(spec: dict | ObservationSpec | None) -> ObservationSpec:
+    if spec is None:
+        return LOW_LEVEL_SPEC
+    return spec if isinstance(spec, ObservationSpec) else ObservationSpec.from_dict(spec)
+
+
+class HybridSamples(NamedTuple):
+    """A replay batch: observations as tensors ``(B, ...)`` plus their geometry indices."""
+
+    observations: dict[str, th.Tensor]
+    geometry: dict[str, th.Tensor]
+    actions: th.Tensor  # (B, 1 + P): point index, parameters
+    next_observations: dict[str, th.Tensor]
+    next_geometry: dict[str, th.Tensor]
+    dones: th.Tensor  # (B, 1), 0 where the episode was only truncated
+    rewards: th.Tensor  # (B, 1)
+
+
+class HybridReplayBuffer(DictReplayBuffer):
+    """SB3's dict replay buffer plus the PointNet++ indices of every observation.
+
+    ``spec`` and ``backbone`` (dicts, as saved with the model) say how the scene is built
+    and sampled. Indices are stored as int16 when the scene has fewer than 32768 points.
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Dict,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        spec: dict | None = None,
+        backbone: dict | str = "cpu",
+    ) -> None:
+        super().__init__(
+            buffer_size,
+            observation_space,
+            action_space,
+            device,
+            n_envs=n_envs,
+            optimize_memory_usage=optimize_memory_usage,
+            handle_timeout_termination=handle_timeout_termination,
+        )
+        self.layout = scene_layout(resolve_spec(spec), observation_space)
+        self.backbone = resolve_backbone(backbone)
+        dtype = np.int16 if self.layout.n_points < 2**15 else np.int32
+        shapes = geometry_index_shapes(self.layout.n_points, self.backbone)
+        self.geometry = {
+            k: np.zeros((self.buffer_size, self.n_envs, *s), dtype) for k, s in shapes.items()
+        }
+        self.next_geometry = {k: np.zeros_like(v) for k, v in self.geometry.items()}
+
+    def _indices(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        tensors = {c.points: th.as_tensor(obs[c.points]) for c in self.layout.spec.clouds}
+        geometry = plan_geometry(scene_xyz(tensors, self.layout), self.backbone)
+        return {k: v.numpy() for k, v in geometry_indices(geometry).items()}
+
+    def add(  # type: ignore[override]
+        self,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        for store, o in ((self.geometry, obs), (self.next_geometry, next_obs)):
+            for key, value in self._indices(o).items():
+                store[key][self.pos] = value
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def _get_samples(  # type: ignore[override]
+        self, batch_inds: np.ndarray, env: Any = None
+    ) -> HybridSamples:
+        env_inds = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+
+        def take(arrays: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
+            return {k: self.to_torch(v[batch_inds, env_inds]) for k, v in arrays.items()}
+
+        def take_int(arrays: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
+            return {
+                k: th.as_tensor(v[batch_inds, env_inds].astype(np.int64), device=self.device)
+                for k, v in arrays.items()
+            }
+
+        dones = self.dones[batch_inds, env_inds] * (1 - self.timeouts[batch_inds, env_inds])
+        return HybridSamples(
+            observations=take(self.observations),
+            geometry=take_int(self.geometry),
+            actions=self.to_torch(self.actions[batch_inds, env_inds]),
+            next_observations=take(self.next_observations),
+            next_geometry=take_int(self.next_geometry),
+            dones=self.to_torch(dones).reshape(-1, 1),
+            rewards=self.to_torch(self.rewards[batch_inds, env_inds].reshape(-1, 1)),
+        )
+
+
+class HybridPolicy(BasePolicy):
+    """Per-point actor and twin-critic maps with their target copies.
+
+    :param backbone: PointNet++ size, by name (``"paper"``, ``"cpu"``) or as a dict.
+    :param spec: the observation contract (:class:`~sadem.agents.hybrid.ObservationSpec`
+        or its dict); default: the low-level agent's.
+    :param actor_hidden: widths of the per-point actor MLP.
+    :param critic_hidden: widths of each per-point Q MLP.
+    :param param_kind: ``"unit"`` (a unit vector, e.g. a push direction) or ``"tanh"``
+        (each parameter in [-1, 1]).
+    :param softmax_lambda: lambda of the point-selection softmax(lambda q).
+    :param condition_actor: also feed the condition keys to the actor head (the paper feeds
+        them to the critic only).
+    """
+
+    actor: ActorMap
+    critic: CriticMap
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        backbone: str | dict = "cpu",
+        spec: dict | None = None,
+        actor_hidden: tuple[int, ...] = (64, 64),
+        critic_hidden: tuple[int, ...] = (64, 64),
+        param_kind: str = "unit",
+        n_critics: int = 2,
+        softmax_lambda: float = 0.1,
+        condition_actor: bool = False,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            squash_output=False,
+        )
+        self.backbone_config = resolve_backbone(backbone)
+        self.spec = resolve_spec(spec)
+        self.layout: SceneLayout = scene_layout(self.spec, observation_space)
+        if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
+            raise ValueError(f"the action space must be a 1-d Box, got {action_space}")
+        self.param_dim = action_space.shape[0] - 1
+        if self.param_dim < 1:
+            raise ValueError(f"the action needs a point index and >= 1 parameter: {action_space}")
+        n_sel = self.layout.n_selectable
+        if action_space.low[0] > 0 or action_space.high[0] < n_sel - 1:
+            raise ValueError(
+                f"action[0] is a point index and must range over [0, {n_sel - 1}], "
+                f"got [{action_space.low[0]}, {action_space.high[0]}]"
+            )
+        self.actor_hidden = tuple(actor_hidden)
+        self.critic_hidden = tuple(critic_hidden)
+        self.param_kind = param_kind
+        self.n_critics = n_critics
+        self.softmax_lambda = softmax_lambda
+        self.condition_actor = condition_actor
+        self._build(lr_schedule)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        self.actor = ActorMap(
+            self.layout,
+            self.backbone_config,
+            self.param_dim,
+            self.actor_hidden,
+            self.param_kind,
+            self.condition_actor,
+        )
+        self.critic = CriticMap(
+            self.layout, self.backbone_config, self.param_dim, self.critic_hidden, self.n_critics
+        )
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor.optimizer = self.optimizer_class(
+            self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+        self.critic.optimizer = self.optimizer_class(
+            self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+        self.actor_target.train(False)
+        self.critic_target.train(False)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            backbone=asdict(self.backbone_config),
+            spec=asdict(self.spec),
+            actor_hidden=self.actor_hidden,
+            critic_hidden=self.critic_hidden,
+            param_kind=self.param_kind,
+            n_critics=self.n_critics,
+            softmax_lambda=self.softmax_lambda,
+            condition_actor=self.condition_actor,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+            lr_schedule=self._dummy_schedule,
+        )
+        return data
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.actor.train(mode)
+        self.critic.train(mode)
+        self.training = mode
+
+    def scene(
+        self, obs: dict[str, th.Tensor], indices: dict[str, th.Tensor] | None = None
+    ) -> Scene:
+        """The :class:`Scene` of a batch of observations (geometry planned if not given)."""
+        xyz = scene_xyz(obs, self.layout)
+        geometry: Geometry = (
+            plan_geometry(xyz, self.backbone_config)
+            if indices is None
+            else geometry_from_indices(xyz, indices)
+        )
+        return build_scene(obs, self.layout, geometry)
+
+    def point_scores(self, scene: Scene) -> tuple[th.Tensor, th.Tensor]:
+        """Actor and critic maps: parameters ``(B, M, P)`` and Q1 ``(B, M)`` of every
+        selectable point (the critic score map of Fig. 9)."""
+        params = self.actor(scene)
+        return params, self.critic(scene, params, n=1)[0]
+
+    def act(
+        self,
+        scene: Scene,
+        deterministic: bool,
+        epsilon: float = 0.0,
+        noise_std: float = 0.0,
+    ) -> th.Tensor:
+        """Actions ``(B, 1 + P)``: chosen point index (as a float) and its parameters."""
+        params, q = self.point_scores(scene)
+        idx = select_points(q, self.softmax_lambda, scene.mask, deterministic, epsilon)
+        chosen = params[th.arange(params.shape[0], device=params.device), idx]
+        if noise_std > 0:
+            chosen = clip_params(chosen + noise_std * th.randn_like(chosen), self.param_kind)
+        return th.cat([idx.to(chosen.dtype).unsqueeze(-1), chosen], dim=-1)
+
+    def random_action(self, scene: Scene) -> th.Tensor:
+        """Uniform actions ``(B, 1 + P)`` for the warm-up steps: a uniform selectable point,
+        parameters uniform on the sphere (``unit``) or in the box (``tanh``)."""
+        b, m = scene.xyz.shape[0], self.layout.n_selectable
+        weights = th.ones(b, m) if scene.mask is None else scene.mask.float().cpu()
+        idx = th.multinomial(weights, 1).to(scene.xyz.device)
+        if self.param_kind == "unit":
+            params = clip_params(th.randn(b, self.param_dim), "unit")
+        else:
+            params = 2 * th.rand(b, self.param_dim) - 1
+        return th.cat([idx.to(params.dtype).cpu(), params], dim=-1).to(scene.xyz.device)
+
+    def forward(self, obs: dict[str, th.Tensor], deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic)
+
+    def _predict(  # type: ignore[override]
+        self, observation: dict[str, th.Tensor], deterministic: bool = False
+    ) -> th.Tensor:
+        return self.act(self.scene(observation), deterministic)
+
+
+class HybridTD3(TD3):
+    """TD3 with per-point hybrid actions (see the module docstring).
+
+    Defaults are the low-level column of Table 1. ``gradient_steps`` is not a parameter:
+    the update count follows the number of collected transitions times
+    ``critic_updates_per_step``, and the actor (with the target networks) is updated every
+    ``critic_updates_per_step / actor_updates_per_step`` critic updates.
+
+    :param epsilon: probability of a uniform point instead of the softmax draw.
+    :param exploration_noise: std of the Gaussian noise on the chosen point's parameters.
+    """
+
+    policy_aliases = {"HybridPolicy": HybridPolicy}  # noqa: RUF012 (SB3's class attribute)
+    policy: HybridPolicy
+    replay_buffer: HybridReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[HybridPolicy] = "HybridPolicy",
+        env: GymEnv | str | None = None,
+        learning_rate: float | Schedule = 1e-4,
+        buffer_size: int = 100_000,
+        learning_starts: int = 10_000,
+        batch_size: int = 64,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        critic_updates_per_step: float = 2.0,
+        actor_updates_per_step: float = 0.5,
+        epsilon: float = 0.0,
+        exploration_noise: float = 0.1,
+        target_policy_noise: float = 0.2,
+        target_noise_clip: float = 0.5,
+        train_freq: int | tuple[int, str] = 1,
+        policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if not 0 < actor_updates_per_step <= critic_updates_per_step:
+            raise ValueError(
+                "need 0 < actor_updates_per_step <= critic_updates_per_step, got "
+                f"{actor_updates_per_step} and {critic_updates_per_step}"
+            )
+        super().__init__(
+            policy,
+            env,  # type: ignore[arg-type]
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=-1,
+            replay_buffer_class=HybridReplayBuffer,
+            policy_delay=max(1, round(critic_updates_per_step / actor_updates_per_step)),
+            target_policy_noise=target_policy_noise,
+            target_noise_clip=target_noise_clip,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        self.critic_updates_per_step = critic_updates_per_step
+        self.actor_updates_per_step = actor_updates_per_step
+        self.epsilon = epsilon
+        self.exploration_noise = exploration_noise
+        # Fractional update ratios carry over between calls to train().
+        self._update_credit = 0.0
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        kwargs = self.policy_kwargs
+        self.replay_buffer_kwargs = {
+            "spec": asdict(resolve_spec(kwargs.get("spec"))),
+            "backbone": asdict(resolve_backbone(kwargs.get("backbone", "cpu"))),
+        }
+        super()._setup_model()
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Warm-up: uniform actions; then softmax point draws plus parameter noise.
+
+        Actions are stored unscaled (the point index must survive exactly).
+        """
+        obs, _ = self.policy.obs_to_tensor(self._last_obs)  # type: ignore[arg-type]
+        with th.no_grad():
+            scene = self.policy.scene(obs)  # type: ignore[arg-type]
+            if self.num_timesteps < learning_starts:
+                action = self.policy.random_action(scene)
+            else:
+                action = self.policy.act(
+                    scene, False, epsilon=self.epsilon, noise_std=self.exploration_noise
+                )
+        action_np = action.cpu().numpy().astype(np.float32)
+        return action_np, action_np
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        self._update_credit += gradient_steps * self.critic_updates_per_step
+        n_updates = int(self._update_credit)
+        self._update_credit -= n_updates
+
+        critic_losses, actor_losses, q_means = [], [], []
+        for _ in range(n_updates):
+            self._n_updates += 1
+            batch: HybridSamples = self.replay_buffer.sample(batch_size)  # type: ignore[assignment]
+            obs = self.policy.scene(batch.observations, batch.geometry)
+            next_obs = self.policy.scene(batch.next_observations, batch.next_geometry)
+
+            critic_loss, q = self.critic_loss(batch, obs, next_obs)
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+            critic_losses.append(critic_loss.item())
+            q_means.append(q)
+
+            if self._n_updates % self.policy_delay == 0:
+                actor_loss = self.actor_loss(obs)
+                self.actor.optimizer.zero_grad()
+                actor_loss.backward()
+                self.actor.optimizer.step()
+                actor_losses.append(actor_loss.item())
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        if critic_losses:
+            self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
+            self.logger.record("train/q_taken", float(np.mean(q_means)))
+        if actor_losses:
+            self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
+
+    def critic_loss(
+        self, batch: HybridSamples, obs: Scene, next_obs: Scene
+    ) -> tuple[th.Tensor, float]:
+        """Eq. 4: squared Bellman error of both critics at the taken point.
+
+        y = r + gamma * E_{p_i ~ softmax(lambda q')}[q'_i], with q'_i the min of the twin
+        target critics at the target actor's (smoothed) parameters of every point.
+        """
+        lam = self.policy.softmax_lambda
+        with th.no_grad():
+            next_params = self.actor_target(next_obs)  # (B, M, P)
+            noise = (th.randn_like(next_params) * self.target_policy_noise).clamp(
+                -self.target_noise_clip, self.target_noise_clip
+            )
+            next_params = clip_params(next_params + noise, self.policy.param_kind)
+            next_q = self.critic_target(next_obs, next_params).min(dim=0).values  # (B, M)
+            target = batch.rewards + (1 - batch.dones) * self.gamma * expected_q(
+                next_q, lam, next_obs.mask
+            ).unsqueeze(-1)
+        index = batch.actions[:, :1].round().long()  # (B, 1)
+        params = batch.actions[:, None, 1:]  # (B, 1, P)
+        q = self.critic(obs, params, index=index)[:, :, 0]  # (n_critics, B)
+        loss = sum(F.mse_loss(q_k.unsqueeze(-1), target) for q_k in q)
+        return loss, float(q[0].mean().item())  # type: ignore[return-value]
+
+    def actor_loss(self, obs: Scene) -> th.Tensor:
+        """Eq. 3: -sum_i mu(p_i|s) Q1(f_i, pi_i(s)), averaged over the batch.
+
+        The critic features do not depend on the actor, so they are computed without a
+        graph; the gradient reaches the actor through the parameters only. The weights mu
+        are the selection distribution and are not differentiated.
+        """
+        params = self.actor(obs)  # (B, M, P)
+        with th.no_grad():
+            features = self.critic.features(obs)
+        q = self.critic(obs, params, features=features, n=1)[0]  # (B, M)
+        weights = selection_probs(q.detach(), self.policy.softmax_lambda, obs.mask)
+        return -(weights * q.masked_fill(weights == 0, 0.0)).sum(-1).mean()

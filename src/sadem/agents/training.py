@@ -1,0 +1,296 @@
+"""Training runs (run directory, checkpoints, resume, periodic evaluation) and evaluation.
+
+A run directory holds::
+
+    config.json           resolved configuration (agent preset + run settings)
+    checkpoints/model_<steps>.zip
+    replay_buffer.pkl     replay buffer of the latest checkpoint
+    latest.json           {"steps": ..., "model": "checkpoints/model_<steps>.zip"}
+    evals.jsonl           one line per periodic evaluation
+    tb/                   TensorBoard logs
+
+Every file is written to a temporary name and renamed, so an interrupted run never
+leaves a half-written checkpoint behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+from tqdm.auto import tqdm
+
+from sadem.agents.config import AgentConfig, get_preset, make_model
+
+ENV_ID = "sadem/Manipulate-v0"
+SYNTHETIC = "synthetic"
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Settings of one training run (the agent's are in :class:`AgentConfig`)."""
+
+    preset: str = "cpu"
+    objects: str = "single"
+    stiffness: str = "mixed"
+    action_type: str = "mixed"
+    layout: str = "random"
+    total_steps: int = 100_000
+    seed: int = 0
+    n_envs: int = 1
+    checkpoint_every: int = 10_000
+    eval_every: int = 10_000
+    eval_episodes: int = 20
+    env: str = ENV_ID
+
+
+def env_factory(run: RunConfig, agent: AgentConfig) -> Callable[[], gym.Env]:
+    """A no-argument constructor of one training environment."""
+    if run.env == SYNTHETIC:
+        from sadem.agents.synthetic import PerPointPushEnv
+
+        return lambda: PerPointPushEnv(
+            agent.n_object_points, agent.n_env_points, action_type=run.action_type
+        )
+    kwargs = {
+        "objects": run.objects,
+        "stiffness": run.stiffness,
+        "action_type": run.action_type,
+        "layout": run.layout,
+        "n_object_points": agent.n_object_points,
+        "n_env_points": agent.n_env_points,
+    }
+    return lambda: gym.make(run.env, **kwargs)
+
+
+def make_vec(run: RunConfig, agent: AgentConfig, seed: int) -> VecEnv:
+    """``n_envs`` environments (subprocesses when more than one), with SB3's Monitor."""
+    cls = SubprocVecEnv if run.n_envs > 1 else DummyVecEnv
+    return make_vec_env(env_factory(run, agent), n_envs=run.n_envs, seed=seed, vec_env_cls=cls)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def _atomic_save(path: Path, save: Callable[[str], None], suffix: str) -> None:
+    # SB3 appends its own suffix to names without one, hence the ".partial.<suffix>" name.
+    tmp = path.with_name(f".{path.stem}.partial.{suffix}")
+    save(str(tmp))
+    os.replace(tmp, path)
+
+
+def write_checkpoint(model: Any, run_dir: Path) -> Path:
+    """Save model, replay buffer and the ``latest.json`` pointer; returns the model path."""
+    steps = int(model.num_timesteps)
+    ckpt = run_dir / "checkpoints" / f"model_{steps}.zip"
+    ckpt.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_save(ckpt, model.save, "zip")
+    _atomic_save(run_dir / "replay_buffer.pkl", model.save_replay_buffer, "pkl")
+    pointer = {"steps": steps, "model": str(ckpt.relative_to(run_dir))}
+    atomic_write_text(run_dir / "latest.json", json.dumps(pointer))
+    return ckpt
+
+
+def evaluate(
+    model: Any,
+    make_env: Callable[[], gym.Env],
+    episodes: int,
+    seed: int,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Deterministic (argmax) episodes; episode ``i`` is reset with seed ``seed + i``.
+
+    Returns ``success_rate``, ``success_rate_rigid``, ``success_rate_soft`` (``None``
+    when no episode had that stiffness), ``episodes``, ``mean_steps``,
+    ``mean_final_distance`` and the per-episode records.
+    """
+    env = make_env()
+    records = []
+    for i in tqdm(range(episodes), desc="eval", disable=not progress, leave=False):
+        obs, info = env.reset(seed=seed + i)
+        steps, done = 0, False
+        while not done:
+            batch = {k: np.asarray(v)[None] for k, v in obs.items()}
+            action, _ = model.predict(batch, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action[0])
+            steps += 1
+            done = terminated or truncated
+        records.append(
+            {
+                "success": bool(info.get("is_success", False)),
+                "steps": steps,
+                "final_distance": float(info.get("distance", float("nan"))),
+                "stiffness": info.get("stiffness"),
+                "object": info.get("object"),
+            }
+        )
+    env.close()
+
+    def rate(rows: list[dict[str, Any]]) -> float | None:
+        return float(np.mean([r["success"] for r in rows])) if rows else None
+
+    return {
+        "success_rate": rate(records),
+        "success_rate_rigid": rate([r for r in records if r["stiffness"] == "rigid"]),
+        "success_rate_soft": rate([r for r in records if r["stiffness"] == "soft"]),
+        "episodes": episodes,
+        "mean_steps": float(np.mean([r["steps"] for r in records])),
+        "mean_final_distance": float(np.mean([r["final_distance"] for r in records])),
+        "records": records,
+    }
+
+
+class ProgressBar(BaseCallback):
+    """A tqdm bar over environment steps."""
+
+    def __init__(self, total: int, initial: int = 0) -> None:
+        super().__init__()
+        self.bar = tqdm(total=total, initial=initial, desc="train", unit="step")
+
+    def _on_step(self) -> bool:
+        self.bar.n = self.num_timesteps
+        self.bar.refresh()
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
+
+
+class Checkpoint(BaseCallback):
+    """Checkpoint (model, replay buffer, pointer) every ``every`` steps and at the end."""
+
+    def __init__(self, run_dir: Path, every: int) -> None:
+        super().__init__()
+        self.run_dir, self.every = run_dir, every
+        self.last = 0
+
+    def _on_training_start(self) -> None:
+        self.last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last >= self.every:
+            write_checkpoint(self.model, self.run_dir)
+            self.last = self.num_timesteps
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.num_timesteps != self.last:
+            write_checkpoint(self.model, self.run_dir)
+
+
+class PeriodicEval(BaseCallback):
+    """Deterministic evaluation every ``every`` steps, logged and appended to evals.jsonl."""
+
+    def __init__(
+        self, make_env: Callable[[], gym.Env], run_dir: Path, every: int, episodes: int, seed: int
+    ) -> None:
+        super().__init__()
+        self.make_env, self.run_dir = make_env, run_dir
+        self.every, self.episodes, self.seed = every, episodes, seed
+        self.last = 0
+
+    def _on_training_start(self) -> None:
+        self.last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last >= self.every:
+            self.last = self.num_timesteps
+            result = evaluate(self.model, self.make_env, self.episodes, self.seed)
+            for key in ("success_rate", "success_rate_rigid", "success_rate_soft"):
+                if result[key] is not None:
+                    self.logger.record(f"eval/{key}", result[key])
+            self.logger.record("eval/mean_final_distance", result["mean_final_distance"])
+            row = {
+                "steps": self.num_timesteps,
+                **{k: v for k, v in result.items() if k != "records"},
+            }
+            with open(self.run_dir / "evals.jsonl", "a") as f:
+                f.write(json.dumps(row) + "\n")
+        return True
+
+
+def load_run_config(run_dir: Path) -> tuple[RunConfig, AgentConfig]:
+    path = run_dir / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a sadem run directory (no config.json)")
+    data = json.loads(path.read_text())
+    return RunConfig(**data["run"]), AgentConfig.from_dict(data["agent"])
+
+
+def latest_checkpoint(run_dir: Path) -> tuple[Path, int]:
+    pointer = run_dir / "latest.json"
+    if not pointer.is_file():
+        raise FileNotFoundError(f"{run_dir} has no checkpoint yet (no latest.json)")
+    data = json.loads(pointer.read_text())
+    return run_dir / data["model"], int(data["steps"])
+
+
+def train(
+    run: RunConfig,
+    run_dir: Path,
+    agent: AgentConfig | None = None,
+    resume: bool = False,
+    progress: bool = True,
+) -> Any:
+    """Train (or, with ``resume``, continue) a low-level agent in ``run_dir``.
+
+    On resume the run's saved configuration is used; ``run.total_steps`` may extend it.
+    """
+    from sadem.agents.td3 import HybridTD3
+
+    if resume:
+        saved_run, agent = load_run_config(run_dir)
+        if run.preset != saved_run.preset:
+            raise ValueError(
+                f"run {run_dir} was trained with preset {saved_run.preset!r}, not {run.preset!r}"
+            )
+        run = replace(saved_run, total_steps=max(run.total_steps, saved_run.total_steps))
+    else:
+        agent = agent or get_preset(run.preset)
+        if (run_dir / "config.json").exists():
+            raise ValueError(f"{run_dir} already holds a run; use --resume to continue it")
+        run_dir.mkdir(parents=True, exist_ok=True)
+    config = {"run": asdict(run), "agent": agent.to_dict()}
+    atomic_write_text(run_dir / "config.json", json.dumps(config, indent=2))
+
+    env = make_vec(run, agent, seed=run.seed)
+    tb = str(run_dir / "tb")
+    if resume:
+        ckpt, done = latest_checkpoint(run_dir)
+        model = HybridTD3.load(ckpt, env=env, tensorboard_log=tb)
+        model.load_replay_buffer(run_dir / "replay_buffer.pkl")
+    else:
+        model = make_model(agent, env, seed=run.seed, tensorboard_log=tb)
+        done = 0
+    callbacks = [Checkpoint(run_dir, run.checkpoint_every)]
+    if run.eval_every > 0 and run.eval_episodes > 0:
+        eval_env = env_factory(run, agent)
+        callbacks.append(
+            PeriodicEval(eval_env, run_dir, run.eval_every, run.eval_episodes, run.seed + 10**6)
+        )
+    if progress:
+        callbacks.append(ProgressBar(run.total_steps, initial=done))
+    remaining = run.total_steps - done
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=CallbackList(callbacks),
+            reset_num_timesteps=not resume,
+            tb_log_name="low",
+        )
+    env.close()
+    return model
