@@ -28,6 +28,8 @@ from sadem.sim.task import (
 STIFFNESS_MODES = ("rigid", "soft", "mixed")
 LAYOUTS = ("fixed", "random")
 N_DISTANCE_POINTS = 256
+WORLD_BOUND = 1.0
+"""Observed coordinates are clipped to +-1 m: the bin spans +-0.3 m."""
 
 
 @dataclass(frozen=True)
@@ -148,10 +150,10 @@ class ManipulateEnv(gym.Env):
         n_o, n_e = self.n_object_points, self.n_env_points
         self.observation_space = spaces.Dict(
             {
-                "object_points": spaces.Box(-np.inf, np.inf, (n_o, 3), np.float32),
+                "object_points": spaces.Box(-WORLD_BOUND, WORLD_BOUND, (n_o, 3), np.float32),
                 "object_normals": spaces.Box(-1.0, 1.0, (n_o, 3), np.float32),
-                "goal_flow": spaces.Box(-np.inf, np.inf, (n_o, 3), np.float32),
-                "env_points": spaces.Box(-np.inf, np.inf, (n_e, 3), np.float32),
+                "goal_flow": spaces.Box(-2 * WORLD_BOUND, 2 * WORLD_BOUND, (n_o, 3), np.float32),
+                "env_points": spaces.Box(-WORLD_BOUND, WORLD_BOUND, (n_e, 3), np.float32),
                 "env_labels": spaces.Box(0.0, 1.0, (n_e,), np.float32),
                 "action_type": spaces.Discrete(2),
             }
@@ -293,12 +295,13 @@ class ManipulateEnv(gym.Env):
         idx, points, normals = self.source.object_cloud(samples, current.pos, current.rot, self.np_random)
         goal = self._points_local[idx] @ self.target.rot.T + self.target.pos
         self._obs_points, self._obs_normals = points, normals
+        b = WORLD_BOUND
         return {
-            "object_points": points.astype(np.float32),
+            "object_points": np.clip(points, -b, b).astype(np.float32),
             "object_normals": normals.astype(np.float32),
-            "goal_flow": (goal - points).astype(np.float32),
-            "env_points": self._env_points,
-            "env_labels": self._env_labels,
+            "goal_flow": np.clip(goal - points, -2 * b, 2 * b).astype(np.float32),
+            "env_points": self._env_points.copy(),
+            "env_labels": self._env_labels.copy(),
             "action_type": ACTION_TYPES.index(self.action_type),
         }
 

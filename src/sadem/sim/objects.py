@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -94,6 +95,11 @@ class ObjectSpec:
     def hull(self) -> trimesh.Trimesh:
         """Convex hull: what rests on a plane, so it decides the stable poses."""
         return self.mesh().convex_hull
+
+    @cached_property
+    def hull_vertices(self) -> np.ndarray:
+        """``(V, 3)`` vertices of the convex hull (computed once per spec)."""
+        return np.asarray(self.hull().vertices, dtype=np.float64)
 
     def scaled(self, scale: float) -> ObjectSpec:
         return ObjectSpec(
@@ -340,7 +346,7 @@ def from_mesh(
     if not np.all(np.isfinite(verts)):
         raise ValueError(f"mesh file {path} has non-finite vertex coordinates")
     extent = float(np.ptp(verts, axis=0).max())
-    if extent <= 0 or loaded.convex_hull.volume <= 1e-12 * max(extent, 1e-9) ** 3:
+    if extent <= 0 or np.linalg.matrix_rank(verts - verts.mean(axis=0), tol=1e-9 * extent) < 3:
         raise ValueError(f"mesh file {path} is degenerate (zero volume)")
     scale = unit_scale if unit_scale is not None else size / extent
     mesh = trimesh.Trimesh(vertices=verts * scale, faces=loaded.faces, process=True)

@@ -41,7 +41,7 @@ class SurfaceSamples:
     normals: np.ndarray
 
 
-def sample_surface(obj: ObjectSpec, n: int = 2048, seed: int = 0) -> SurfaceSamples:
+def sample_surface(obj: ObjectSpec, n: int = 1024, seed: int = 0) -> SurfaceSamples:
     """``n`` points on the object's outer surface (faces inside other parts removed)."""
     meshes = [p.trimesh() for p in obj.parts]
     areas = np.array([m.area for m in meshes])

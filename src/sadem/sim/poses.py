@@ -44,7 +44,7 @@ class StablePoses:
 
 def rest_height(obj: ObjectSpec, rot: np.ndarray) -> float:
     """Height of the centre of mass above the floor with orientation ``rot``."""
-    verts = np.asarray(obj.hull().vertices)
+    verts = obj.hull_vertices
     return float(-(verts @ rot.T)[:, 2].min())
 
 

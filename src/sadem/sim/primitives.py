@@ -110,8 +110,11 @@ def execute(
         d.mocap_pos[scene.mocap_id] = target
         if soft:
             points, forces = scene.gripper_contacts()
-            com = d.xipos[scene.object_body]
-            d.xfrc_applied[scene.object_body, 3:] = torque_correction(points, forces, com, k_s)
+            if len(points):
+                com = d.xipos[scene.object_body]
+                d.xfrc_applied[scene.object_body, 3:] = torque_correction(points, forces, com, k_s)
+            else:
+                d.xfrc_applied[scene.object_body, 3:] = 0.0
         mujoco.mj_step(m, d, cfg.control_substeps)
         substeps += cfg.control_substeps
     d.xfrc_applied[scene.object_body] = 0.0

@@ -23,6 +23,8 @@ import numpy as np
 
 from sadem.sim.objects import ObjectSpec
 
+_NO_CONTACTS = (np.zeros((0, 3)), np.zeros((0, 3)))
+
 PANEL_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
 """Inward normals of the panels at +x, -x, +y, -y."""
 
@@ -281,6 +283,11 @@ class Scene:
         self.gripper_qvel = slice(m.jnt_dofadr[gx], m.jnt_dofadr[gx] + 3)
         self.object_geoms = np.flatnonzero(m.geom_bodyid == self.object_body)
         self.gripper_geoms = np.flatnonzero((m.geom_bodyid == self.gripper_body) & (m.geom_contype > 0))
+        # Lookup tables: geom id -> is object / is gripper (np.isin is too slow per tick).
+        self._is_object = np.zeros(m.ngeom, dtype=bool)
+        self._is_object[self.object_geoms] = True
+        self._is_gripper = np.zeros(m.ngeom, dtype=bool)
+        self._is_gripper[self.gripper_geoms] = True
         self.nominal_mass = float(m.body_mass[self.object_body])
         self.nominal_inertia = m.body_inertia[self.object_body].copy()
         self.panels: tuple[Panel, ...] = ()
@@ -336,7 +343,8 @@ class Scene:
     def object_speed(self) -> float:
         """Linear speed (m/s) plus angular speed times 0.1 m: one 'still' threshold."""
         v = self.data.qvel[self.object_qvel]
-        return float(np.linalg.norm(v[:3]) + 0.1 * np.linalg.norm(v[3:]))
+        lin, ang = v[:3], v[3:]
+        return float(np.sqrt(lin @ lin) + 0.1 * np.sqrt(ang @ ang))
 
     def gripper_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """Contacts between gripper and object: points ``(K, 3)`` and the forces that
@@ -344,13 +352,15 @@ class Scene:
         m, d = self.model, self.data
         n = d.ncon
         if n == 0:
-            return np.zeros((0, 3)), np.zeros((0, 3))
+            return _NO_CONTACTS
         geom = d.contact.geom[:n]
-        is_obj1 = np.isin(geom[:, 0], self.object_geoms)
-        is_obj2 = np.isin(geom[:, 1], self.object_geoms)
-        is_grip1 = np.isin(geom[:, 0], self.gripper_geoms)
-        is_grip2 = np.isin(geom[:, 1], self.gripper_geoms)
-        idx = np.flatnonzero((is_obj1 & is_grip2) | (is_obj2 & is_grip1))
+        is_obj2 = self._is_object[geom[:, 1]]
+        pair = (self._is_object[geom[:, 0]] & self._is_gripper[geom[:, 1]]) | (
+            is_obj2 & self._is_gripper[geom[:, 0]]
+        )
+        idx = np.flatnonzero(pair)
+        if len(idx) == 0:
+            return _NO_CONTACTS
         points = np.empty((len(idx), 3))
         forces = np.empty((len(idx), 3))
         local = np.zeros(6)
@@ -370,7 +380,7 @@ class Scene:
         if n == 0:
             return 0.0
         geom = d.contact.geom[:n]
-        mask = np.isin(geom, self.gripper_geoms).any(axis=1)
+        mask = self._is_gripper[geom].any(axis=1)
         if not mask.any():
             return 0.0
         return float(max(0.0, -d.contact.dist[:n][mask].min()))

@@ -10,8 +10,8 @@ The simulator does not deform objects. Following the paper, a soft object instea
   ``c' = c - delta * r / |r|``, so its torque about the centre of mass shrinks from
   ``r x F`` to ``(1 - delta / |r|) (r x F)``. This is Eq. 1 with the strain
   ``F cos(theta) / (A E)`` written as ``delta / |r|``: the torque that the gripper
-  can transmit falls as the force grows, and vanishes (``delta >= |r|``) at the upper
-  bound of Eq. 2.
+  can transmit falls as the force grows, towards the upper bound of Eq. 2 where the
+  arm would collapse; the strain is capped at ``MAX_STRAIN`` (foam densification).
 * The translational push (the force itself) is unchanged, so a soft object is still
   pushed around the plane; only its rotation by the gripper is weaker.
 
@@ -77,13 +77,20 @@ def compression(force_norm: np.ndarray | float, k_s: float) -> np.ndarray:
     return np.maximum(force_norm, 0.0) / k_s
 
 
-def arm_factor(arm_length: np.ndarray | float, delta: np.ndarray | float) -> np.ndarray:
-    """Fraction ``1 - delta / |r|`` of the torque that survives compression, in [0, 1]."""
+MAX_STRAIN = 0.7
+"""Largest compressive strain ``delta / |r|``: foams densify (stop compressing) at
+strains of about 0.6-0.8, so a soft object always keeps ``1 - MAX_STRAIN`` of the torque."""
+
+
+def arm_factor(
+    arm_length: np.ndarray | float, delta: np.ndarray | float, max_strain: float = MAX_STRAIN
+) -> np.ndarray:
+    """Fraction ``1 - min(delta / |r|, max_strain)`` of the torque that survives compression."""
     arm_length = np.asarray(arm_length, dtype=np.float64)
     delta = np.asarray(delta, dtype=np.float64)
     safe = np.where(arm_length > 1e-9, arm_length, 1.0)
-    factor = np.where(arm_length > 1e-9, 1.0 - delta / safe, 1.0)
-    return np.clip(factor, 0.0, 1.0)
+    strain = np.where(arm_length > 1e-9, delta / safe, 0.0)
+    return 1.0 - np.clip(strain, 0.0, max_strain)
 
 
 def torque_correction(

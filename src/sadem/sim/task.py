@@ -70,7 +70,7 @@ class Pose:
 
 def horizontal_radius(obj: ObjectSpec, rot: np.ndarray) -> float:
     """Largest horizontal distance of the hull from the centre of mass, rotated."""
-    verts = np.asarray(obj.hull().vertices) @ rot.T
+    verts = obj.hull_vertices @ rot.T
     return float(np.linalg.norm(verts[:, :2], axis=1).max())
 
 
@@ -104,7 +104,7 @@ def poke_target(obj: ObjectSpec, init: Pose, rng: np.random.Generator, cfg: Task
     if np.linalg.norm(z0) > 1e-6:
         # Poking the face that z points out of rolls the object the other way.
         u = z0[:2] / np.linalg.norm(z0[:2])
-        verts = np.asarray(obj.hull().vertices)
+        verts = obj.hull_vertices
         before = (verts @ rot0.T)[:, :2] @ u
         after = (verts @ up.T)[:, :2] @ u
         # It pivots on its far bottom edge (the most -u point) and comes to rest with its
@@ -135,7 +135,7 @@ def flip_target(obj: ObjectSpec, init: Pose, panels: tuple[Panel, ...], cfg: Tas
     if np.linalg.norm(z0) > 1e-6:
         turn = float(wrap_angle(np.arctan2(normal[1], normal[0]) - np.arctan2(z0[1], z0[0])))
     rot = upright_rotation(rot_z(turn) @ init.rot)
-    verts = np.asarray(obj.hull().vertices) @ rot.T
+    verts = obj.hull_vertices @ rot.T
     depth = float(-(verts[:, :2] @ normal).min())
     along = float((xy0 - np.asarray(panel.centre)) @ tangent)
     half_along = float(np.abs(verts[:, :2] @ tangent).max())

@@ -1,0 +1,48 @@
+"""The physics check: scripted reference strategies on the rigid and the soft box.
+
+``sadem check-physics`` runs each strategy of :mod:`sadem.sim.scripted` for ``seeds``
+episodes on the rectangular box, once rigid and once soft, and reports success
+rates. It is the simulation's acceptance test: a rigid box must be pokeable and
+flippable, and a soft one must resist poking (paper Fig. 2, Table 2).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+from tqdm import tqdm
+
+from sadem.sim.scripted import STRATEGIES
+
+SEED_OFFSET = 10_000
+
+
+def run_strategy(
+    strategy: str, stiffness: str, seeds: int, objects: str = "single", layout: str = "fixed", progress: bool = False
+) -> float:
+    """Success rate of a scripted strategy over ``seeds`` episodes."""
+    policy = STRATEGIES[strategy]
+    env = gym.make("sadem/Manipulate-v0", objects=objects, layout=layout).unwrapped
+    wins = 0
+    episodes = range(seeds)
+    if progress:
+        episodes = tqdm(episodes, desc=f"{stiffness} {strategy}", leave=False)
+    try:
+        for i in episodes:
+            obs, info = env.reset(seed=SEED_OFFSET + i, options={"stiffness": stiffness, "action_type": strategy})
+            terminated = truncated = False
+            while not (terminated or truncated):
+                obs, _, terminated, truncated, info = env.step(policy(obs))
+            wins += bool(info["is_success"])
+    finally:
+        env.close()
+    return wins / seeds
+
+
+def check_physics(seeds: int = 20, progress: bool = False) -> dict[str, dict[str, float]]:
+    """``{"rigid": {"poke": r, "flip": r}, "soft": {...}}`` success rates."""
+    if seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds}")
+    return {
+        stiffness: {s: run_strategy(s, stiffness, seeds, progress=progress) for s in ("poke", "flip")}
+        for stiffness in ("rigid", "soft")
+    }

@@ -1,0 +1,155 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sadem  # noqa: F401  (registers the envs)
+from sadem.sim.envs import ManipulateEnv
+from sadem.sim.objects import OBJECT_SETS
+from sadem.sim.registration import ENV_IDS
+
+
+def small_env(**kwargs) -> ManipulateEnv:
+    kwargs.setdefault("n_object_points", 64)
+    kwargs.setdefault("n_env_points", 64)
+    return gym.make("sadem/Manipulate-v0", **kwargs).unwrapped
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_registered_ids_pass_the_env_checker(env_id):
+    env = gym.make(env_id, n_object_points=64, n_env_points=64).unwrapped
+    check_env(env, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("objects", ["single", "cuboid", "cylinder", "train", "unseen"])
+def test_every_object_set_resets_and_steps(objects):
+    env = small_env(objects=objects, layout="random")
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        assert env.observation_space.contains(obs)
+        assert info["object"] in OBJECT_SETS[objects]
+        assert not info["is_success"]
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert reward == pytest.approx(-info["distance"])
+        assert np.isfinite(reward)
+    env.close()
+
+
+def test_initial_pose_is_non_graspable_and_target_is_upright():
+    env = small_env(objects="train")
+    for seed in range(10):
+        env.reset(seed=seed)
+        assert abs(env.initial.rot[2, 2]) < np.cos(np.deg2rad(20))
+        assert env.target.rot[2, 2] > 0.999
+        assert np.abs(env.target.pos[:2]).max() <= 0.2 + 1e-9
+    env.close()
+
+
+def test_same_seed_and_actions_give_the_same_observations():
+    def rollout():
+        env = small_env(stiffness="mixed", action_type="mixed", layout="random")
+        obs, _ = env.reset(seed=123)
+        out = [obs]
+        rng = np.random.default_rng(0)
+        for _ in range(3):
+            action = np.r_[rng.integers(64), rng.normal(size=3)]
+            obs, *_ = env.step(action)
+            out.append(obs)
+        env.close()
+        return out
+
+    for a, b in zip(rollout(), rollout()):
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_info_carries_the_task_description():
+    env = small_env(stiffness="soft", action_type="flip")
+    _, info = env.reset(seed=0)
+    assert info["stiffness"] == "soft" and info["action_type"] == "flip"
+    assert 40.0 <= info["k_s"] <= 160.0
+    _, info = env.reset(seed=0, options={"stiffness": "rigid", "action_type": "poke"})
+    assert info["k_s"] == np.inf and info["action_type"] == "poke"
+    env.close()
+
+
+def test_episodes_end_within_ten_steps():
+    env = small_env()
+    env.reset(seed=5)
+    for step in range(1, 11):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            break
+    assert terminated or truncated
+    assert step <= 10
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "action, match",
+    [
+        (np.array([64.0, 1.0, 0.0, 0.0]), "out of range"),
+        (np.array([-3.0, 1.0, 0.0, 0.0]), "out of range"),
+        (np.array([0.0, np.nan, 0.0, 0.0]), "finite"),
+        (np.array([0.0, np.inf, 0.0, 0.0]), "finite"),
+        (np.array([0.0, 0.0, 0.0, 0.0]), "non-zero"),
+        (np.array([0.0, 1.0, 0.0]), "4 entries"),
+    ],
+)
+def test_bad_actions_get_clear_errors(action, match):
+    env = small_env()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"objects": "teapot"}, "teapot"),
+        ({"stiffness": "squishy"}, "squishy"),
+        ({"action_type": "throw"}, "throw"),
+        ({"layout": "circle"}, "circle"),
+    ],
+)
+def test_bad_arguments_get_clear_errors(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        small_env(**kwargs)
+
+
+def test_reset_options_are_checked():
+    env = small_env()
+    with pytest.raises(ValueError, match="mug"):
+        env.reset(seed=0, options={"object": "mug"})
+    with pytest.raises(ValueError, match="colour"):
+        env.reset(seed=0, options={"colour": "red"})
+    env.close()
+
+
+def test_user_mesh_works_like_a_catalog_object(tmp_path):
+    import trimesh
+
+    from sadem.sim.objects import from_mesh
+
+    path = tmp_path / "slab.stl"
+    trimesh.creation.box(extents=[0.15, 0.06, 0.09]).export(path)
+    env = small_env(objects=[from_mesh(path, name="slab", size=0.15)])
+    obs, info = env.reset(seed=0)
+    assert info["object"] == "slab"
+    env.step(env.action_space.sample())
+    env.close()
+
+
+def test_rgb_array_rendering():
+    env = small_env(render_mode="rgb_array")
+    env.reset(seed=0)
+    try:
+        frame = env.render()
+    except RuntimeError as exc:
+        pytest.skip(f"no OpenGL here: {exc}")
+    assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8
+    assert frame.std() > 5  # not a blank image
+    env.close()
