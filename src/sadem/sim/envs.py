@@ -23,6 +23,7 @@ from sadem.sim.task import (
     mean_distance,
     sample_initial,
     sample_target,
+    target_from_grid,
 )
 
 STIFFNESS_MODES = ("rigid", "soft", "mixed")
@@ -102,7 +103,8 @@ class ManipulateEnv(gym.Env):
     * ``source``, ``primitive``, ``task``, ``scene``, ``randomization``: config objects.
 
     ``reset(options=...)`` accepts ``object``, ``stiffness`` (``rigid``/``soft``), ``k_s``,
-    ``action_type`` and ``target`` (a :class:`~sadem.sim.task.Pose`) to pin a scene down.
+    ``action_type`` and ``target`` (a :class:`~sadem.sim.task.Pose`, or ``(x, y, yaw)`` for
+    the upright pose there) to pin a scene down.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -211,6 +213,8 @@ class ManipulateEnv(gym.Env):
         target = options.get("target")
         if target is None:
             target = sample_target(self._obj_scaled, self._current_pose(), self.action_type, panels, rng, self.task)
+        elif not isinstance(target, Pose):
+            target = target_from_grid(self._obj_scaled, *_xy_yaw(target))
         self.target = target
         self.initial = self._current_pose()
         self._env_points, self._env_labels = self.source.env_cloud(panels, rng)
@@ -331,6 +335,13 @@ class ManipulateEnv(gym.Env):
         if norm < 1e-6:
             raise ValueError(f"push direction must be non-zero, got {a[1:].tolist()}")
         return int(round(a[0])), a[1:] / norm
+
+
+def _xy_yaw(target) -> tuple[float, float, float]:
+    values = np.asarray(target, dtype=np.float64).reshape(-1)
+    if values.shape != (3,) or not np.all(np.isfinite(values)):
+        raise ValueError(f"target must be a Pose or a finite (x, y, yaw), got {target!r}")
+    return float(values[0]), float(values[1]), float(values[2])
 
 
 def _check_choice(name: str, value, choices) -> None:

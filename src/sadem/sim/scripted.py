@@ -19,6 +19,8 @@ up).
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
+from pathlib import Path
 
 import numpy as np
 
@@ -171,3 +173,65 @@ FLIP_GAP_TOL = 0.015
 
 
 STRATEGIES: dict[str, Policy] = {"poke": poke_policy, "flip": flip_policy}
+
+
+# -- success-map trials --------------------------------------------------------------
+
+_ENVS: dict[str, object] = {}
+_MODELS: dict[str, object] = {}
+
+
+def _trial_env(object_name: str):
+    """One env per object and worker process (compiled once, reused across trials)."""
+    from sadem.sim.envs import ManipulateEnv
+
+    if object_name not in _ENVS:
+        _ENVS[object_name] = ManipulateEnv(objects=[object_name])
+    return _ENVS[object_name]
+
+
+def run_trial(
+    policy: Policy,
+    object_name: str,
+    strategy: str,
+    stiffness: float,
+    target: tuple[float, float, float],
+    seed: int,
+) -> bool:
+    """One episode from a random non-graspable pose to the upright pose ``target`` =
+    ``(x, y, yaw)``, with action type ``strategy`` and stiffness ``k_s`` (inf: rigid)."""
+    env = _trial_env(object_name)
+    k_s = float(stiffness)
+    options = {"action_type": strategy, "target": tuple(target)}
+    options.update({"stiffness": "rigid"} if np.isinf(k_s) else {"stiffness": "soft", "k_s": k_s})
+    obs, info = env.reset(seed=int(seed), options=options)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+    return bool(info["is_success"])
+
+
+def _scripted_trial(object_name, strategy, stiffness, target, seed) -> bool:
+    return run_trial(STRATEGIES[strategy], object_name, strategy, stiffness, target, seed)
+
+
+def _checkpoint_trial(path: str, object_name, strategy, stiffness, target, seed) -> bool:
+    if path not in _MODELS:
+        from sadem.agents.commands import load_low_level
+
+        _MODELS[path] = load_low_level(Path(path))
+    model = _MODELS[path]
+
+    def policy(obs: dict) -> np.ndarray:
+        action, _ = model.predict(obs, deterministic=True)
+        return action
+
+    return run_trial(policy, object_name, strategy, stiffness, target, seed)
+
+
+def make_trial_fn(policy: str) -> Callable[..., bool]:
+    """A picklable trial function for success maps: ``"scripted"`` (the strategies
+    here, by action type) or the path of a low-level checkpoint."""
+    if policy == "scripted":
+        return _scripted_trial
+    return partial(_checkpoint_trial, str(policy))

@@ -1,0 +1,8 @@
+"""Env speed: ``python benchmarks/bench_env.py`` (the same as ``sadem bench env --json``)."""
+
+import json
+
+from sadem.sim.bench import bench_env
+
+if __name__ == "__main__":
+    print(json.dumps(bench_env(), indent=2))
