@@ -153,3 +153,14 @@ def test_rgb_array_rendering():
     assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8
     assert frame.std() > 5  # not a blank image
     env.close()
+
+
+@pytest.mark.parametrize("adhesive", [False, True])
+def test_the_gripper_returns_to_its_reset_pose_unless_adhesive(adhesive):
+    env = small_env(adhesive=adhesive)
+    env.reset(seed=0)
+    env.step(np.array([0.0, 0.0, 0.0, -1.0]))
+    scene = env._scene
+    at_reset = np.allclose(scene.data.qpos[scene.gripper_qpos], scene.cfg.reset_position, atol=1e-3)
+    assert at_reset != adhesive
+    env.close()

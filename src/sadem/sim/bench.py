@@ -1,10 +1,10 @@
 """Speed of the simulation: env steps/s, overhead over bare physics, resets/s.
 
-Overhead is measured by running the same seeded episodes twice: once plainly, once
-with ``mujoco.mj_step`` wrapped by a timer that adds only the time spent inside the
-C call. The episodes are deterministic, so both runs make the same substeps, and
-``overhead_vs_physics`` is the env step time over the physics time of those substeps
-(1.0: no overhead at all).
+One run of seeded random-action episodes is timed twice over: each ``env.step`` as a
+whole, and, inside it, every ``mujoco.mj_step`` call (a timer around the C call; two
+clock reads per 10-substep chunk, well under 1 % of the chunk). ``overhead_vs_physics``
+is the step time over the physics time of the same substeps (1.0: no overhead), so it
+is measured on the same steps, under the same machine load, as ``env_steps_per_s``.
 """
 
 from __future__ import annotations
@@ -18,28 +18,9 @@ import numpy as np
 import sadem.sim.primitives as primitives
 
 
-def _episodes(env, n_steps: int, seed: int) -> float:
-    """Run ``n_steps`` env steps of random actions (seeded); return the seconds in step()."""
-    rng = np.random.default_rng(seed)
-    spent, done, episode = 0.0, 0, 0
-    while done < n_steps:
-        env.reset(seed=seed + episode)
-        episode += 1
-        terminated = truncated = False
-        while not (terminated or truncated) and done < n_steps:
-            action = np.r_[rng.integers(env.n_object_points), rng.normal(size=3)]
-            start = time.perf_counter()
-            _, _, terminated, truncated, _ = env.step(action)
-            spent += time.perf_counter() - start
-            done += 1
-    return spent
-
-
 def bench_env(n_steps: int = 300, n_resets: int = 300, seed: int = 0, objects: str = "single") -> dict[str, float]:
     env = gym.make("sadem/Manipulate-v0", objects=objects).unwrapped
-    _episodes(env, 20, seed + 99_999)  # compile and cache the scenes first
-    step_time = _episodes(env, n_steps, seed)
-
+    rng = np.random.default_rng(seed)
     physics = [0.0]
     bare = mujoco.mj_step
 
@@ -48,9 +29,27 @@ def bench_env(n_steps: int = 300, n_resets: int = 300, seed: int = 0, objects: s
         bare(m, d, nstep)
         physics[0] += time.perf_counter() - start
 
+    for i in range(3):  # compile and cache the scenes first
+        env.reset(seed=seed + 99_999 + i)
+        env.step(np.r_[0, 0.0, 0.0, -1.0])
     primitives.mujoco.mj_step = timed_step
     try:
-        _episodes(env, n_steps, seed)
+        physics[0] = 0.0
+        reset_physics = 0.0
+        step_time = 0.0
+        done = 0
+        while done < n_steps:
+            before = physics[0]
+            env.reset(seed=seed + done)
+            reset_physics += physics[0] - before
+            terminated = truncated = False
+            while not (terminated or truncated) and done < n_steps:
+                action = np.r_[rng.integers(env.n_object_points), rng.normal(size=3)]
+                start = time.perf_counter()
+                _, _, terminated, truncated, _ = env.step(action)
+                step_time += time.perf_counter() - start
+                done += 1
+        step_physics = physics[0] - reset_physics
     finally:
         primitives.mujoco.mj_step = bare
 
@@ -61,6 +60,6 @@ def bench_env(n_steps: int = 300, n_resets: int = 300, seed: int = 0, objects: s
     env.close()
     return {
         "env_steps_per_s": n_steps / step_time,
-        "overhead_vs_physics": step_time / physics[0],
+        "overhead_vs_physics": step_time / step_physics,
         "resets_per_s": n_resets / reset_time,
     }

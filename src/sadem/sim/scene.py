@@ -353,25 +353,21 @@ class Scene:
         n = d.ncon
         if n == 0:
             return _NO_CONTACTS
-        geom = d.contact.geom[:n]
-        is_obj2 = self._is_object[geom[:, 1]]
-        pair = (self._is_object[geom[:, 0]] & self._is_gripper[geom[:, 1]]) | (
-            is_obj2 & self._is_gripper[geom[:, 0]]
-        )
-        idx = np.flatnonzero(pair)
+        contacts = d.contact
+        geom = contacts.geom[:n]
+        g1, g2 = geom[:, 0], geom[:, 1]
+        obj2 = self._is_object[g2]
+        idx = np.flatnonzero((self._is_object[g1] & self._is_gripper[g2]) | (obj2 & self._is_gripper[g1]))
         if len(idx) == 0:
             return _NO_CONTACTS
-        points = np.empty((len(idx), 3))
-        forces = np.empty((len(idx), 3))
-        local = np.zeros(6)
+        local = np.zeros((len(idx), 6))
         for row, i in enumerate(idx):
-            mujoco.mj_contactForce(m, d, int(i), local)
-            frame = d.contact.frame[i].reshape(3, 3)
-            # Contact force acts on geom2 along +normal (frame row 0) from geom1.
-            world = frame.T @ local[:3]
-            forces[row] = world if is_obj2[i] else -world
-            points[row] = d.contact.pos[i]
-        return points, forces
+            mujoco.mj_contactForce(m, d, int(i), local[row])
+        frames = contacts.frame[idx].reshape(-1, 3, 3)
+        # The contact force acts on geom2 along +normal (frame row 0) from geom1.
+        world = np.einsum("kji,kj->ki", frames, local[:, :3])
+        sign = np.where(obj2[idx], 1.0, -1.0)
+        return contacts.pos[idx].copy(), world * sign[:, None]
 
     def gripper_penetration(self) -> float:
         """Deepest penetration (m, >= 0) of the gripper into anything, after mj_forward."""

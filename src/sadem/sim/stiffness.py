@@ -118,11 +118,19 @@ def torque_correction(
     forces = np.asarray(forces, dtype=np.float64).reshape(-1, 3)
     if np.isinf(k_s) or len(forces) == 0:
         return np.zeros(3)
+    # Called at every control tick with a handful of contacts: plain array arithmetic
+    # (np.cross and np.linalg.norm cost more than the maths here).
     arms = contact_points - np.asarray(com, dtype=np.float64)
-    weights = np.linalg.norm(forces, axis=1)
-    total = forces.sum(axis=0)
-    if weights.sum() <= 0.0:
+    weights = np.sqrt((forces * forces).sum(axis=1))
+    total_weight = weights.sum()
+    if total_weight <= 0.0:
         return np.zeros(3)
-    centroid_arm = (weights[:, None] * arms).sum(axis=0) / weights.sum()
-    factor = arm_factor(np.linalg.norm(centroid_arm), compression(np.linalg.norm(total), k_s))
-    return -(1.0 - float(factor)) * np.cross(arms, forces).sum(axis=0)
+    total = forces.sum(axis=0)
+    centroid_arm = (weights @ arms) / total_weight
+    arm = float(np.sqrt(centroid_arm @ centroid_arm))
+    delta = float(np.sqrt(total @ total)) / k_s
+    strain = min(delta / arm, MAX_STRAIN) if arm > 1e-9 else 0.0
+    ax, ay, az = arms[:, 0], arms[:, 1], arms[:, 2]
+    fx, fy, fz = forces[:, 0], forces[:, 1], forces[:, 2]
+    torque = np.array([(ay * fz - az * fy).sum(), (az * fx - ax * fz).sum(), (ax * fy - ay * fx).sum()])
+    return -strain * torque
