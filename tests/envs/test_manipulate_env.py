@@ -7,6 +7,7 @@ import sadem  # noqa: F401  (registers the envs)
 from sadem.sim.envs import ManipulateEnv
 from sadem.sim.objects import OBJECT_SETS
 from sadem.sim.registration import ENV_IDS
+from sadem.sim.scripted import poke_policy
 
 
 def small_env(**kwargs) -> ManipulateEnv:
@@ -158,8 +159,9 @@ def test_rgb_array_rendering():
 @pytest.mark.parametrize("adhesive", [False, True])
 def test_the_gripper_returns_to_its_reset_pose_unless_adhesive(adhesive):
     env = small_env(adhesive=adhesive)
-    env.reset(seed=0)
-    env.step(np.array([0.0, 0.0, 0.0, -1.0]))
+    obs, _ = env.reset(seed=0)
+    _, _, _, _, info = env.step(poke_policy(obs))
+    assert not info["blocked"]
     scene = env._scene
     at_reset = np.allclose(scene.data.qpos[scene.gripper_qpos], scene.cfg.reset_position, atol=1e-3)
     assert at_reset != adhesive
