@@ -16,9 +16,12 @@ def small_env(**kwargs) -> ManipulateEnv:
     return gym.make("sadem/Manipulate-v0", **kwargs).unwrapped
 
 
+SMALL_KWARGS = {"sadem/Manipulate-v0": {"n_object_points": 64, "n_env_points": 64}}
+
+
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_registered_ids_pass_the_env_checker(env_id):
-    env = gym.make(env_id, n_object_points=64, n_env_points=64).unwrapped
+    env = gym.make(env_id, **SMALL_KWARGS.get(env_id, {})).unwrapped
     check_env(env, skip_render_check=True)
     env.close()
 
