@@ -64,7 +64,7 @@ def test_same_seed_and_actions_give_the_same_observations():
         env.close()
         return out
 
-    for a, b in zip(rollout(), rollout()):
+    for a, b in zip(rollout(), rollout(), strict=True):
         for key in a:
             np.testing.assert_array_equal(a[key], b[key])
 
@@ -82,12 +82,12 @@ def test_info_carries_the_task_description():
 def test_episodes_end_within_ten_steps():
     env = small_env()
     env.reset(seed=5)
-    for step in range(1, 11):
+    steps = 0
+    terminated = truncated = False
+    while not (terminated or truncated):
         _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            break
-    assert terminated or truncated
-    assert step <= 10
+        steps += 1
+    assert steps <= 10
     env.close()
 
 

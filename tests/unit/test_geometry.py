@@ -1,7 +1,16 @@
 import numpy as np
 import pytest
 
-from sadem.sim.geometry import axis_angle, kabsch, mat_to_quat, quat_to_mat, rot_z, upright_rotation, wrap_angle, yaw_of
+from sadem.sim.geometry import (
+    axis_angle,
+    kabsch,
+    mat_to_quat,
+    quat_to_mat,
+    rot_z,
+    upright_rotation,
+    wrap_angle,
+    yaw_of,
+)
 from sadem.sim.grasp import GripperSpec, is_upright, top_grasp_width, top_graspable
 from sadem.sim.objects import get_object
 from sadem.sim.task import Pose, TaskConfig, is_success, mean_distance

@@ -19,7 +19,9 @@ def test_multi_part_objects_have_no_buried_samples():
     s = sample_surface(spool, n=800)
     # The axle's faces inside the flanges must be gone: nothing strictly inside a flange.
     for flange_z in (-0.045, 0.045):
-        inside = (np.abs(s.points[:, 2] - flange_z) < 0.008 - 1e-4) & (np.linalg.norm(s.points[:, :2], axis=1) < 0.03)
+        inside = (np.abs(s.points[:, 2] - flange_z) < 0.008 - 1e-4) & (
+            np.linalg.norm(s.points[:, :2], axis=1) < 0.03
+        )
         assert not inside.any()
 
 
@@ -34,7 +36,7 @@ def test_object_cloud_is_deterministic_under_the_seed():
     s = sample_surface(get_object("can"))
     a = src.object_cloud(s, np.zeros(3), rot_z(0.4), np.random.default_rng(7))
     b = src.object_cloud(s, np.zeros(3), rot_z(0.4), np.random.default_rng(7))
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
     assert a[1].shape == (64, 3) and not (a[2][:, 2] < -0.99).any()
 

@@ -1,7 +1,13 @@
 import numpy as np
 import pytest
 
-from sadem.sim.stiffness import MAX_STRAIN, StiffnessRange, arm_factor, compression, torque_correction
+from sadem.sim.stiffness import (
+    MAX_STRAIN,
+    StiffnessRange,
+    arm_factor,
+    compression,
+    torque_correction,
+)
 
 
 def test_compression_is_force_over_stiffness():
@@ -11,7 +17,9 @@ def test_compression_is_force_over_stiffness():
 
 def test_rigid_objects_do_not_compress():
     assert compression(100.0, np.inf) == 0.0
-    np.testing.assert_array_equal(torque_correction(np.ones((2, 3)), np.ones((2, 3)), np.zeros(3), np.inf), 0.0)
+    np.testing.assert_array_equal(
+        torque_correction(np.ones((2, 3)), np.ones((2, 3)), np.zeros(3), np.inf), 0.0
+    )
 
 
 def test_bad_stiffness_is_refused():
@@ -39,9 +47,13 @@ def test_torque_correction_scales_the_contact_torque():
 
 def test_torque_correction_uses_the_total_force_of_a_face_contact():
     # The same push split over four contact points compresses the object as much.
-    points = np.array([[0.01, 0.01, 0.05], [-0.01, 0.01, 0.05], [0.01, -0.01, 0.05], [-0.01, -0.01, 0.05]])
+    points = np.array(
+        [[0.01, 0.01, 0.05], [-0.01, 0.01, 0.05], [0.01, -0.01, 0.05], [-0.01, -0.01, 0.05]]
+    )
     forces = np.tile([0.5, 0.0, 0.0], (4, 1))
-    single = torque_correction(np.array([[0.0, 0.0, 0.05]]), np.array([[2.0, 0.0, 0.0]]), np.zeros(3), 200.0)
+    single = torque_correction(
+        np.array([[0.0, 0.0, 0.05]]), np.array([[2.0, 0.0, 0.0]]), np.zeros(3), 200.0
+    )
     split = torque_correction(points, forces, np.zeros(3), 200.0)
     assert split[1] == pytest.approx(single[1], rel=0.05)
 

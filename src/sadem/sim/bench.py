@@ -18,7 +18,9 @@ import numpy as np
 import sadem.sim.primitives as primitives
 
 
-def bench_env(n_steps: int = 300, n_resets: int = 300, seed: int = 0, objects: str = "single") -> dict[str, float]:
+def bench_env(
+    n_steps: int = 300, n_resets: int = 300, seed: int = 0, objects: str = "single"
+) -> dict[str, float]:
     env = gym.make("sadem/Manipulate-v0", objects=objects).unwrapped
     rng = np.random.default_rng(seed)
     physics = [0.0]

@@ -13,7 +13,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         description="Run the scripted reference strategies on the rectangular box, rigid and soft, "
         "and print their success rates.",
     )
-    p.add_argument("--seeds", type=int, default=20, help="episodes per strategy and stiffness (default 20)")
+    p.add_argument(
+        "--seeds", type=int, default=20, help="episodes per strategy and stiffness (default 20)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_check_physics)
 
@@ -48,6 +50,8 @@ def _bench_env(args: argparse.Namespace) -> int:
         print(json.dumps(result))
         return 0
     print(f"env steps/s (primitive + observation, one core): {result['env_steps_per_s']:.0f}")
-    print(f"step time / bare mj_step time for the same substeps: {result['overhead_vs_physics']:.2f}")
+    print(
+        f"step time / bare mj_step time for the same substeps: {result['overhead_vs_physics']:.2f}"
+    )
     print(f"resets/s: {result['resets_per_s']:.0f}")
     return 0

@@ -190,21 +190,32 @@ class ManipulateEnv(gym.Env):
         self._normals_local = self._surface(obj).normals
         self._distance_points = self._points_local[:N_DISTANCE_POINTS]
 
-        stiffness = options.get("stiffness") or self._draw(self.stiffness_mode, ("rigid", "soft"), rng)
+        stiffness = options.get("stiffness") or self._draw(
+            self.stiffness_mode, ("rigid", "soft"), rng
+        )
         _check_choice("stiffness", stiffness, ("rigid", "soft"))
-        self.k_s = RIGID_K if stiffness == "rigid" else float(options.get("k_s") or self.randomization.stiffness.sample(rng))
+        self.k_s = (
+            RIGID_K
+            if stiffness == "rigid"
+            else float(options.get("k_s") or self.randomization.stiffness.sample(rng))
+        )
         self.stiffness = stiffness
-        self.action_type = options.get("action_type") or self._draw(self.action_type_mode, ACTION_TYPES, rng)
+        self.action_type = options.get("action_type") or self._draw(
+            self.action_type_mode, ACTION_TYPES, rng
+        )
         _check_choice("action_type", self.action_type, ACTION_TYPES)
 
         panels = sample_layout(rng, self.layout, self.scene_cfg, self.layout_cfg)
         scene.set_layout(panels)
         r = self.randomization
         scene.set_physics(
-            mass=scene.nominal_mass * rng.uniform(*r.mass_scale), floor_friction=rng.uniform(*r.floor_friction)
+            mass=scene.nominal_mass * rng.uniform(*r.mass_scale),
+            floor_friction=rng.uniform(*r.floor_friction),
         )
         mujoco.mj_resetData(scene.model, scene.data)
-        init = sample_initial(self._obj_scaled, stable_poses(self._obj_scaled), panels, rng, self.task)
+        init = sample_initial(
+            self._obj_scaled, stable_poses(self._obj_scaled), panels, rng, self.task
+        )
         scene.set_object_pose(init.pos, init.quat)
         scene.park_gripper()
         mujoco.mj_forward(scene.model, scene.data)
@@ -212,7 +223,9 @@ class ManipulateEnv(gym.Env):
 
         target = options.get("target")
         if target is None:
-            target = sample_target(self._obj_scaled, self._current_pose(), self.action_type, panels, rng, self.task)
+            target = sample_target(
+                self._obj_scaled, self._current_pose(), self.action_type, panels, rng, self.task
+            )
         elif not isinstance(target, Pose):
             target = target_from_grid(self._obj_scaled, *_xy_yaw(target))
         self.target = target
@@ -220,7 +233,9 @@ class ManipulateEnv(gym.Env):
         self._env_points, self._env_labels = self.source.env_cloud(panels, rng)
         self._steps = 0
         obs = self._observe()
-        return obs, self._info(mean_distance(self._distance_points, self.initial, self.target), blocked=False)
+        return obs, self._info(
+            mean_distance(self._distance_points, self.initial, self.target), blocked=False
+        )
 
     def step(self, action):
         if self._scene is None:
@@ -229,17 +244,27 @@ class ManipulateEnv(gym.Env):
         point = self._obs_points[index].astype(np.float64)
         normal = self._obs_normals[index].astype(np.float64)
         result: PrimitiveResult = execute(
-            self._scene, point, normal, direction, self.k_s, self.primitive, first_step=self._steps == 0
+            self._scene,
+            point,
+            normal,
+            direction,
+            self.k_s,
+            self.primitive,
+            first_step=self._steps == 0,
         )
         self._steps += 1
         current = self._current_pose()
         distance = mean_distance(self._distance_points, current, self.target)
-        out_of_bounds = bool(np.abs(current.pos[:2]).max() > self.scene_cfg.floor_half or current.pos[2] < -0.05)
+        out_of_bounds = bool(
+            np.abs(current.pos[:2]).max() > self.scene_cfg.floor_half or current.pos[2] < -0.05
+        )
         success = is_success(distance, current, self.task)
         terminated = success or out_of_bounds
         truncated = not terminated and self._steps >= self.task.max_steps
         obs = self._observe()
-        info = self._info(distance, blocked=result.blocked, success=success, out_of_bounds=out_of_bounds)
+        info = self._info(
+            distance, blocked=result.blocked, success=success, out_of_bounds=out_of_bounds
+        )
         return obs, -distance, terminated, truncated, info
 
     # -- rendering -------------------------------------------------------------------
@@ -271,7 +296,9 @@ class ManipulateEnv(gym.Env):
         for obj in self.objects:
             if obj.name == name:
                 return obj
-        raise ValueError(f"object {name!r} is not in this env's set {[o.name for o in self.objects]}")
+        raise ValueError(
+            f"object {name!r} is not in this env's set {[o.name for o in self.objects]}"
+        )
 
     @staticmethod
     def _draw(mode: str, choices: tuple[str, ...], rng: np.random.Generator) -> str:
@@ -296,7 +323,9 @@ class ManipulateEnv(gym.Env):
     def _observe(self) -> dict:
         current = self._current_pose()
         samples = SurfaceSamples(self._points_local, self._normals_local)
-        idx, points, normals = self.source.object_cloud(samples, current.pos, current.rot, self.np_random)
+        idx, points, normals = self.source.object_cloud(
+            samples, current.pos, current.rot, self.np_random
+        )
         goal = self._points_local[idx] @ self.target.rot.T + self.target.pos
         self._obs_points, self._obs_normals = points, normals
         b = WORLD_BOUND
@@ -309,7 +338,9 @@ class ManipulateEnv(gym.Env):
             "action_type": ACTION_TYPES.index(self.action_type),
         }
 
-    def _info(self, distance: float, blocked: bool, success: bool = False, out_of_bounds: bool = False) -> dict:
+    def _info(
+        self, distance: float, blocked: bool, success: bool = False, out_of_bounds: bool = False
+    ) -> dict:
         return {
             "is_success": bool(success),
             "distance": float(distance),
@@ -325,7 +356,10 @@ class ManipulateEnv(gym.Env):
     def _parse_action(self, action) -> tuple[int, np.ndarray]:
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (4,):
-            raise ValueError(f"action must have 4 entries (point index, direction x, y, z), got shape {np.shape(action)}")
+            raise ValueError(
+                "action must have 4 entries (point index, direction x, y, z), "
+                f"got shape {np.shape(action)}"
+            )
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()}")
         n = self.n_object_points

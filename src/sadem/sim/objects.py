@@ -53,9 +53,13 @@ class Part:
         if self.kind == "box":
             mesh = trimesh.creation.box(extents=2 * np.asarray(self.size))
         elif self.kind == "cylinder":
-            mesh = trimesh.creation.cylinder(radius=self.size[0], height=2 * self.size[1], sections=32)
+            mesh = trimesh.creation.cylinder(
+                radius=self.size[0], height=2 * self.size[1], sections=32
+            )
         elif self.kind == "capsule":
-            mesh = trimesh.creation.capsule(radius=self.size[0], height=2 * self.size[1], count=[16, 16])
+            mesh = trimesh.creation.capsule(
+                radius=self.size[0], height=2 * self.size[1], count=[16, 16]
+            )
         elif self.kind == "mesh":
             mesh = trimesh.Trimesh(vertices=self.vertices).convex_hull
         else:
@@ -223,18 +227,27 @@ def _catalog() -> dict[str, ObjectSpec]:
         _centered(
             "bottle",
             "unseen",
-            [Part("cylinder", (0.032, 0.055), (0.0, 0.0, 0.0)), Part("cylinder", (0.014, 0.03), (0.0, 0.0, 0.085))],
+            [
+                Part("cylinder", (0.032, 0.055), (0.0, 0.0, 0.0)),
+                Part("cylinder", (0.014, 0.03), (0.0, 0.0, 0.085)),
+            ],
             0.35,
         ),
         _centered(
-            "dome_can", "unseen", [_lathe([(0.032, -0.05), (0.032, 0.03), (0.022, 0.05), (0.004, 0.058)])], 0.25
+            "dome_can",
+            "unseen",
+            [_lathe([(0.032, -0.05), (0.032, 0.03), (0.022, 0.05), (0.004, 0.058)])],
+            0.25,
         ),
         _centered("cup", "unseen", [_lathe([(0.028, -0.05), (0.038, 0.05)])], 0.20),
         _centered("soap_bar", "unseen", [_superquadric(0.075, 0.035, 0.045)], 0.30),
         _centered(
             "l_bracket",
             "unseen",
-            [Part("box", (0.08, 0.035, 0.015), (0.0, 0.0, -0.035)), Part("box", (0.015, 0.035, 0.05), (0.065, 0.0, 0.0))],
+            [
+                Part("box", (0.08, 0.035, 0.015), (0.0, 0.0, -0.035)),
+                Part("box", (0.015, 0.035, 0.05), (0.065, 0.0, 0.0)),
+            ],
             0.30,
         ),
         _centered("pent_prism", "unseen", [_prism(5, 0.038, 0.13, phase=np.pi / 2)], 0.30),
@@ -356,11 +369,16 @@ def from_mesh(
     if is_convex:
         parts = [Part("mesh", vertices=np.asarray(hull.vertices))]
     else:
-        parts = [Part("mesh", vertices=v) for v in _convex_decomposition(mesh, max_convex_hulls, coacd_threshold)]
+        parts = [
+            Part("mesh", vertices=v)
+            for v in _convex_decomposition(mesh, max_convex_hulls, coacd_threshold)
+        ]
     return _centered(name or path.stem, "user", parts, mass)
 
 
-def _convex_decomposition(mesh: trimesh.Trimesh, max_hulls: int, threshold: float) -> list[np.ndarray]:
+def _convex_decomposition(
+    mesh: trimesh.Trimesh, max_hulls: int, threshold: float
+) -> list[np.ndarray]:
     import coacd
 
     coacd.set_log_level("error")

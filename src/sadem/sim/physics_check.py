@@ -17,7 +17,12 @@ SEED_OFFSET = 10_000
 
 
 def run_strategy(
-    strategy: str, stiffness: str, seeds: int, objects: str = "single", layout: str = "fixed", progress: bool = False
+    strategy: str,
+    stiffness: str,
+    seeds: int,
+    objects: str = "single",
+    layout: str = "fixed",
+    progress: bool = False,
 ) -> float:
     """Success rate of a scripted strategy over ``seeds`` episodes."""
     policy = STRATEGIES[strategy]
@@ -28,7 +33,9 @@ def run_strategy(
         episodes = tqdm(episodes, desc=f"{stiffness} {strategy}", leave=False)
     try:
         for i in episodes:
-            obs, info = env.reset(seed=SEED_OFFSET + i, options={"stiffness": stiffness, "action_type": strategy})
+            obs, info = env.reset(
+                seed=SEED_OFFSET + i, options={"stiffness": stiffness, "action_type": strategy}
+            )
             terminated = truncated = False
             while not (terminated or truncated):
                 obs, _, terminated, truncated, info = env.step(policy(obs))
@@ -43,6 +50,8 @@ def check_physics(seeds: int = 20, progress: bool = False) -> dict[str, dict[str
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")
     return {
-        stiffness: {s: run_strategy(s, stiffness, seeds, progress=progress) for s in ("poke", "flip")}
+        stiffness: {
+            s: run_strategy(s, stiffness, seeds, progress=progress) for s in ("poke", "flip")
+        }
         for stiffness in ("rigid", "soft")
     }

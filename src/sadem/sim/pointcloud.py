@@ -49,7 +49,7 @@ def sample_surface(obj: ObjectSpec, n: int = 1024, seed: int = 0) -> SurfaceSamp
     points, normals = [], []
     # Oversample, then drop points buried in another convex part.
     counts = rng.multinomial(int(n * 1.6) + 16, areas / areas.sum())
-    for k, (mesh, count) in enumerate(zip(meshes, counts)):
+    for k, (mesh, count) in enumerate(zip(meshes, counts, strict=True)):
         pts, faces = trimesh.sample.sample_surface(mesh, int(count), seed=int(rng.integers(2**31)))
         nrm = mesh.face_normals[faces]
         keep = np.ones(len(pts), dtype=bool)
@@ -60,7 +60,9 @@ def sample_surface(obj: ObjectSpec, n: int = 1024, seed: int = 0) -> SurfaceSamp
         normals.append(nrm[keep])
     points, normals = np.concatenate(points), np.concatenate(normals)
     pick = rng.choice(len(points), size=n, replace=len(points) < n)
-    return SurfaceSamples(points=points[pick].astype(np.float64), normals=normals[pick].astype(np.float64))
+    return SurfaceSamples(
+        points=points[pick].astype(np.float64), normals=normals[pick].astype(np.float64)
+    )
 
 
 def _inside_convex(mesh: trimesh.Trimesh, points: np.ndarray, margin: float) -> np.ndarray:
@@ -69,7 +71,9 @@ def _inside_convex(mesh: trimesh.Trimesh, points: np.ndarray, margin: float) -> 
     return (offsets < -margin).all(axis=1)
 
 
-def visible_mask(points: np.ndarray, normals: np.ndarray, cameras: np.ndarray = CAMERAS) -> np.ndarray:
+def visible_mask(
+    points: np.ndarray, normals: np.ndarray, cameras: np.ndarray = CAMERAS
+) -> np.ndarray:
     """Points ``(M, 3)`` whose outward normal faces at least one camera ``(C, 3)``."""
     to_cam = cameras[None, :, :] - points[:, None, :]
     return (np.einsum("mk,mck->mc", normals, to_cam) > 0.0).any(axis=1)
@@ -84,7 +88,9 @@ class PointCloudSource(Protocol):
         """Indices ``(N_o,)`` into ``samples`` and the points and normals ``(N_o, 3)``."""
         ...
 
-    def env_cloud(self, panels: tuple[Panel, ...], rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def env_cloud(
+        self, panels: tuple[Panel, ...], rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Points ``(N_e, 3)`` and labels ``(N_e,)`` (``PLANE`` or ``WALL``)."""
         ...
 
@@ -111,7 +117,9 @@ class MeshSurfaceSource:
         idx = rng.choice(visible, size=n, replace=len(visible) < n)
         return idx, points[idx], normals[idx]
 
-    def env_cloud(self, panels: tuple[Panel, ...], rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def env_cloud(
+        self, panels: tuple[Panel, ...], rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
         n_wall = int(round(self.n_env_points * self.wall_fraction))
         n_floor = self.n_env_points - n_wall
         floor = _floor_points(panels, n_floor, self.floor_half, rng)
@@ -121,7 +129,9 @@ class MeshSurfaceSource:
         return points, labels
 
 
-def _floor_points(panels: tuple[Panel, ...], n: int, half: float, rng: np.random.Generator) -> np.ndarray:
+def _floor_points(
+    panels: tuple[Panel, ...], n: int, half: float, rng: np.random.Generator
+) -> np.ndarray:
     """``n`` points on the floor in front of every panel (rejection sampling)."""
     out = np.empty((0, 2))
     while len(out) < n:
@@ -138,7 +148,7 @@ def _wall_points(panels: tuple[Panel, ...], n: int, rng: np.random.Generator) ->
     areas = np.array([p.half_length * p.height for p in panels])
     counts = rng.multinomial(n, areas / areas.sum())
     pts = []
-    for p, count in zip(panels, counts):
+    for p, count in zip(panels, counts, strict=True):
         normal = np.asarray(p.normal)
         tangent = np.array([-normal[1], normal[0]])
         s = rng.uniform(-p.half_length, p.half_length, size=count)

@@ -19,9 +19,11 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from sadem.sim.grasp import GripperSpec, top_graspable
 from sadem.sim.objects import ObjectSpec
 
 _MEMO: dict[str, StablePoses] = {}
+_INITIAL: dict[tuple, np.ndarray] = {}
 
 
 def cache_dir() -> Path:
@@ -50,7 +52,9 @@ def rest_height(obj: ObjectSpec, rot: np.ndarray) -> float:
 
 def _compute(obj: ObjectSpec) -> StablePoses:
     hull = obj.hull()
-    transforms, probs = trimesh.poses.compute_stable_poses(hull, center_mass=np.zeros(3), n_samples=1)
+    transforms, probs = trimesh.poses.compute_stable_poses(
+        hull, center_mass=np.zeros(3), n_samples=1
+    )
     rots = np.asarray(transforms)[:, :3, :3]
     verts = np.asarray(hull.vertices)
     heights = np.array([-(verts @ r.T)[:, 2].min() for r in rots])
@@ -76,7 +80,9 @@ def _load_or_compute(obj: ObjectSpec, path: Path) -> StablePoses:
     poses = _compute(obj)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-    np.savez(tmp, rotations=poses.rotations, heights=poses.heights, probabilities=poses.probabilities)
+    np.savez(
+        tmp, rotations=poses.rotations, heights=poses.heights, probabilities=poses.probabilities
+    )
     os.replace(tmp, path)
     return poses
 
@@ -85,3 +91,26 @@ def upright_height(obj: ObjectSpec) -> float:
     """Rest height of the canonical (z up) pose."""
     return rest_height(obj, np.eye(3))
 
+
+def initial_candidates(obj: ObjectSpec, gripper: GripperSpec, tol: float) -> np.ndarray:
+    """Indices of the stable poses an episode may start from: non-graspable ones.
+
+    A pose is non-graspable when its z axis is not vertical (the paper's definition)
+    and, where the object has such poses at all, when a top-down parallel-jaw grasp
+    does not fit either: a box standing on its end is graspable, if not upright, so it
+    is no start. Round objects lying on their side fit the gripper in every pose, and
+    then the paper's definition alone decides.
+    """
+    key = (obj.fingerprint(), gripper, tol)
+    if key not in _INITIAL:
+        poses = stable_poses(obj)
+        tilted = poses.non_graspable(tol)
+        if len(tilted) == 0:
+            tilted = np.arange(len(poses.heights))
+        verts = obj.hull_vertices
+        ungraspable = np.array(
+            [k for k in tilted if not top_graspable(verts @ poses.rotations[k].T, gripper)],
+            dtype=int,
+        )
+        _INITIAL[key] = ungraspable if len(ungraspable) else tilted
+    return _INITIAL[key]

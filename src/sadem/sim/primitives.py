@@ -59,7 +59,7 @@ class PrimitiveResult:
 def _path(points: list[np.ndarray], speeds: list[float], tick: float) -> np.ndarray:
     """Mocap waypoints ``(T, 3)``, one per control tick, along a polyline."""
     out = []
-    for start, end, speed in zip(points[:-1], points[1:], speeds):
+    for start, end, speed in zip(points[:-1], points[1:], speeds, strict=True):
         length = float(np.linalg.norm(end - start))
         n = max(1, int(np.ceil(length / (speed * tick))))
         out.append(start + (end - start) * (np.arange(1, n + 1)[:, None] / n))

@@ -181,9 +181,15 @@ def build_spec(obj: ObjectSpec, cfg: SceneConfig = SceneConfig()) -> mujoco.MjSp
         )
 
     target = world.add_body(name="gripper_target", mocap=True, pos=list(cfg.reset_position))
-    target.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.004, 0, 0], contype=0, conaffinity=0, rgba=[1, 0, 0, 0.3])
+    target.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.004, 0, 0],
+        contype=0,
+        conaffinity=0,
+        rgba=[1, 0, 0, 0.3],
+    )
     gripper = world.add_body(name="gripper", pos=[0, 0, 0], gravcomp=1.0)
-    for axis, name in zip(np.eye(3), ("gripper_x", "gripper_y", "gripper_z")):
+    for axis, name in zip(np.eye(3), ("gripper_x", "gripper_y", "gripper_z"), strict=True):
         gripper.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis, damping=2.0)
     half = cfg.finger_length / 2
     gripper.add_geom(
@@ -246,13 +252,28 @@ def build_spec(obj: ObjectSpec, cfg: SceneConfig = SceneConfig()) -> mujoco.MjSp
             density=0.0,
         )
         if part.kind == "box":
-            body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(part.size), pos=list(part.pos), **common)
+            body.add_geom(
+                type=mujoco.mjtGeom.mjGEOM_BOX, size=list(part.size), pos=list(part.pos), **common
+            )
         elif part.kind == "cylinder":
-            body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[*part.size, 0], pos=list(part.pos), **common)
+            body.add_geom(
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                size=[*part.size, 0],
+                pos=list(part.pos),
+                **common,
+            )
         elif part.kind == "capsule":
-            body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[*part.size, 0], pos=list(part.pos), **common)
+            body.add_geom(
+                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                size=[*part.size, 0],
+                pos=list(part.pos),
+                **common,
+            )
         else:
-            spec.add_mesh(name=f"object_mesh_{k}", uservert=np.asarray(part.vertices, dtype=np.float64).ravel().tolist())
+            spec.add_mesh(
+                name=f"object_mesh_{k}",
+                uservert=np.asarray(part.vertices, dtype=np.float64).ravel().tolist(),
+            )
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_mesh_{k}", **common)
     return spec
 
@@ -271,10 +292,14 @@ class Scene:
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.floor_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-        self.panel_geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"panel_{i}") for i in range(4)]
+        self.panel_geoms = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"panel_{i}") for i in range(4)
+        ]
         self.object_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
         self.gripper_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper")
-        self.mocap_id = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper_target")]
+        self.mocap_id = m.body_mocapid[
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper_target")
+        ]
         joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
         self.object_qpos = slice(m.jnt_qposadr[joint], m.jnt_qposadr[joint] + 7)
         self.object_qvel = slice(m.jnt_dofadr[joint], m.jnt_dofadr[joint] + 6)
@@ -282,7 +307,9 @@ class Scene:
         self.gripper_qpos = slice(m.jnt_qposadr[gx], m.jnt_qposadr[gx] + 3)
         self.gripper_qvel = slice(m.jnt_dofadr[gx], m.jnt_dofadr[gx] + 3)
         self.object_geoms = np.flatnonzero(m.geom_bodyid == self.object_body)
-        self.gripper_geoms = np.flatnonzero((m.geom_bodyid == self.gripper_body) & (m.geom_contype > 0))
+        self.gripper_geoms = np.flatnonzero(
+            (m.geom_bodyid == self.gripper_body) & (m.geom_contype > 0)
+        )
         # Lookup tables: geom id -> is object / is gripper (np.isin is too slow per tick).
         self._is_object = np.zeros(m.ngeom, dtype=bool)
         self._is_object[self.object_geoms] = True
@@ -295,7 +322,7 @@ class Scene:
     def set_layout(self, panels: tuple[Panel, ...]) -> None:
         """Move and resize the four panel geoms (static geoms: no recompile)."""
         m = self.model
-        for gid, panel in zip(self.panel_geoms, panels):
+        for gid, panel in zip(self.panel_geoms, panels, strict=True):
             normal = np.asarray(panel.normal)
             centre = np.asarray(panel.centre) - normal * panel.thickness / 2
             half = np.array([panel.half_length, panel.thickness / 2, panel.height / 2])
@@ -357,7 +384,9 @@ class Scene:
         geom = contacts.geom[:n]
         g1, g2 = geom[:, 0], geom[:, 1]
         obj2 = self._is_object[g2]
-        idx = np.flatnonzero((self._is_object[g1] & self._is_gripper[g2]) | (obj2 & self._is_gripper[g1]))
+        idx = np.flatnonzero(
+            (self._is_object[g1] & self._is_gripper[g2]) | (obj2 & self._is_gripper[g1])
+        )
         if len(idx) == 0:
             return _NO_CONTACTS
         local = np.zeros((len(idx), 6))

@@ -62,6 +62,26 @@ def _push_for(distance: float, towards: np.ndarray) -> np.ndarray:
     return np.r_[c * towards[:2], np.sqrt(1.0 - c * c)]
 
 
+def _reachable(obs: dict) -> np.ndarray:
+    """Points whose pre-contact pose is clear of the panels (the primitive refuses the
+    others): the finger 4 cm out along the normal, and the 9 x 3 cm palm above it, which
+    does not turn with the push, while it is lower than the panels."""
+    points = obs["object_points"].astype(np.float64)
+    normals = obs["object_normals"].astype(np.float64)
+    walls = obs["env_points"][obs["env_labels"] == WALL].astype(np.float64)
+    pre = points + 0.04 * normals
+    delta = pre[:, None, :2] - walls[None, :, :2]
+    finger_clear = np.linalg.norm(delta, axis=2).min(axis=1) > 0.02
+    palm_low = pre[:, 2] + PALM_HEIGHT < walls[:, 2].max()
+    in_palm = (np.abs(delta[..., 0]) < PALM_HALF[0]) & (np.abs(delta[..., 1]) < PALM_HALF[1])
+    palm_clear = ~palm_low | ~in_palm.any(axis=1)
+    return finger_clear & palm_clear
+
+
+PALM_HEIGHT = 0.08
+PALM_HALF = (0.06, 0.05)  # wider than the palm: the wall points are a sparse sample
+
+
 def _pick(points: np.ndarray, mask: np.ndarray, score: np.ndarray) -> int | None:
     idx = np.flatnonzero(mask)
     if len(idx) == 0:
@@ -75,34 +95,59 @@ def _horizontal(v: np.ndarray) -> np.ndarray:
     return h / n if n > 1e-9 else h
 
 
+def _side_points(obs: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points, normals and a mask of reachable points low on the object's sides."""
+    points = obs["object_points"].astype(np.float64)
+    normals = obs["object_normals"].astype(np.float64)
+    side = (
+        (np.abs(normals[:, 2]) < 0.3) & _reachable(obs) & (points[:, 2] < 0.45 * points[:, 2].max())
+    )
+    return points, normals, side
+
+
+def turn_push(obs: dict, yaw: float, centre: np.ndarray) -> np.ndarray | None:
+    """Turn the object by about ``yaw`` in the plane: push low on a side, far from the
+    centre, with the torque's sign; None when no reachable side point turns it so."""
+    points, normals, side = _side_points(obs)
+    rel = points[:, :2] - centre[:2]
+    push = -normals[:, :2]
+    torque = rel[:, 0] * push[:, 1] - rel[:, 1] * push[:, 0]
+    radius = float(np.linalg.norm(rel, axis=1).max())
+    ok = side & (np.sign(torque) == np.sign(yaw)) & (np.abs(torque) > 0.4 * radius)
+    i = _pick(points, ok, -np.abs(torque) + 0.5 * points[:, 2])
+    if i is None:
+        return None
+    return _action(i, _push_for(abs(yaw) * abs(torque[i]) * 0.8, _horizontal(-normals[i])))
+
+
+def slide_push(obs: dict, shift: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Slide the object by ``shift`` (x, y): push low on its side through its centre."""
+    points, normals, side = _side_points(obs)
+    direction = _horizontal(shift)
+    rel = points[:, :2] - centre[:2]
+    push = -normals[:, :2]
+    offset = np.abs(rel[:, 0] * direction[1] - rel[:, 1] * direction[0])
+    i = _pick(points, side & (push @ direction[:2] > 0.85), offset + 0.3 * points[:, 2])
+    if i is None:
+        # Nothing reachable faces the way to go: push from the best-aligned reachable side.
+        i = _pick(points, side, -(push @ direction[:2]))
+        if i is None:
+            i = int(np.argmax(push @ direction[:2]))
+        direction = _horizontal(-normals[i])
+    return _action(i, _push_for(float(np.linalg.norm(shift[:2])), direction))
+
+
 def planar_push(obs: dict, yaw_tol: float = np.deg2rad(8.0)) -> np.ndarray:
     """Slide an upright object toward its target: turn it when the yaw error dominates,
     otherwise push through its centre, low on its side."""
-    points = obs["object_points"].astype(np.float64)
-    normals = obs["object_normals"].astype(np.float64)
     _, centre, shift = _pose_error(obs)
     yaw = _yaw_error(obs)
-    height = points[:, 2].max()
-    side = np.abs(normals[:, 2]) < 0.3
-    low = points[:, 2] < 0.45 * height
-    rel = points[:, :2] - centre[:2]
-    push_dirs = -normals[:, :2]
-    lever = np.abs(rel[:, 0] * push_dirs[:, 1] - rel[:, 1] * push_dirs[:, 0])
-    radius = float(np.linalg.norm(rel, axis=1).max())
+    radius = float(np.linalg.norm(obs["object_points"][:, :2] - centre[:2], axis=1).max())
     if abs(yaw) > yaw_tol and abs(yaw) * radius > np.linalg.norm(shift[:2]):
-        torque = rel[:, 0] * push_dirs[:, 1] - rel[:, 1] * push_dirs[:, 0]
-        ok = side & low & (np.sign(torque) == np.sign(yaw)) & (lever > 0.4 * radius)
-        i = _pick(points, ok, -lever + 0.5 * points[:, 2])
-        if i is not None:
-            travel = abs(yaw) * lever[i] * 0.8
-            return _action(i, _push_for(travel, _horizontal(-normals[i])))
-    direction = _horizontal(shift)
-    facing = side & low & (push_dirs @ direction[:2] > 0.85)
-    offset = np.abs(rel[:, 0] * direction[1] - rel[:, 1] * direction[0])
-    i = _pick(points, facing, offset + 0.3 * points[:, 2])
-    if i is None:
-        i = int(np.argmax(push_dirs @ direction[:2]))
-    return _action(i, _push_for(float(np.linalg.norm(shift[:2])), direction))
+        action = turn_push(obs, yaw, centre)
+        if action is not None:
+            return action
+    return slide_push(obs, shift, centre)
 
 
 POKE_ELEVATION = np.deg2rad(20.0)
@@ -135,7 +180,9 @@ def _panel_normal(obs: dict, near_xy: np.ndarray) -> tuple[np.ndarray, np.ndarra
     close = walls[np.linalg.norm(walls[:, :2] - w[:2], axis=1) < 0.08]
     # The panel's face direction is the principal axis of its nearby points.
     xy = close[:, :2] - close[:, :2].mean(axis=0)
-    tangent = np.linalg.svd(xy, full_matrices=False)[2][0] if len(close) > 2 else np.array([1.0, 0.0])
+    tangent = (
+        np.linalg.svd(xy, full_matrices=False)[2][0] if len(close) > 2 else np.array([1.0, 0.0])
+    )
     normal = np.array([-tangent[1], tangent[0]])
     if normal @ (near_xy - w[:2]) < 0:
         normal = -normal
@@ -143,31 +190,29 @@ def _panel_normal(obs: dict, near_xy: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def flip_policy(obs: dict) -> np.ndarray:
-    """Bring the object to one height's distance from the panel by its target, then
-    tip it over toward the panel, which catches it standing."""
+    """Turn the lying object until the face that must end on top faces away from the
+    panel by its target, bring it one height off the panel, then tip it over toward the
+    panel, which catches it standing; then place it."""
     z_axis, centre, shift = _pose_error(obs)
     if z_axis[2] > np.cos(np.deg2rad(25.0)):
         return planar_push(obs)
     points = obs["object_points"].astype(np.float64)
-    normals = obs["object_normals"].astype(np.float64)
-    target_xy = centre[:2] + shift[:2]
-    n, wall_point = _panel_normal(obs, target_xy)
+    n, wall_point = _panel_normal(obs, centre[:2] + shift[:2])
+    u = _horizontal(z_axis)
+    misalignment = float(np.arctan2(u[0] * n[1] - u[1] * n[0], u @ n))
+    if abs(misalignment) > FLIP_YAW_TOL:
+        action = turn_push(obs, misalignment, centre)
+        if action is not None:
+            return action
     gap = float(((points - wall_point) @ n).min())
     height = float(points[:, 2].max())
-    away = normals @ n > 0.7
-    lateral = np.abs((points[:, :2] - centre[:2]) @ np.array([-n[1], n[0]]))
     excess = gap - (height - FLIP_LANDING_SLACK)
     if excess > FLIP_GAP_TOL:
-        i = _pick(points, away & (points[:, 2] < 0.5 * height), lateral + points[:, 2])
-        if i is not None:
-            return _action(i, _push_for(excess, -n))
-    top = points[away, 2].max() if away.any() else height
-    i = _pick(points, away & (points[:, 2] > top - 0.006), lateral)
-    if i is None:
-        i = int(np.argmax(normals @ n))
-    return _action(i, -np.cos(POKE_ELEVATION) * n + np.r_[0.0, 0.0, np.sin(POKE_ELEVATION)])
+        return slide_push(obs, -excess * n[:2], centre)
+    return poke_policy(obs)
 
 
+FLIP_YAW_TOL = np.deg2rad(12.0)
 FLIP_LANDING_SLACK = 0.005
 FLIP_GAP_TOL = 0.015
 

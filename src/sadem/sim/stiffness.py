@@ -132,5 +132,7 @@ def torque_correction(
     strain = min(delta / arm, MAX_STRAIN) if arm > 1e-9 else 0.0
     ax, ay, az = arms[:, 0], arms[:, 1], arms[:, 2]
     fx, fy, fz = forces[:, 0], forces[:, 1], forces[:, 2]
-    torque = np.array([(ay * fz - az * fy).sum(), (az * fx - ax * fz).sum(), (ax * fy - ay * fx).sum()])
+    torque = np.array(
+        [(ay * fz - az * fy).sum(), (az * fx - ax * fz).sum(), (ax * fy - ay * fx).sum()]
+    )
     return -strain * torque

@@ -1,7 +1,8 @@
 """The low-level task: initial and target poses, reward (Eq. 7) and success.
 
-Initial pose: a stable, non-graspable pose (z axis not vertical), drawn with the
-stable-pose probabilities, at a random yaw and a random x, y that keeps the object
+Initial pose: a stable, non-graspable pose (z axis not vertical, and no top grasp
+fits, see :func:`sadem.sim.poses.initial_candidates`), drawn with the stable-pose
+probabilities, at a random yaw and a random x, y that keeps the object
 clear of the panels; the env then lets it settle.
 
 Target pose: graspable (z up), yaw in [0, 2 pi), x, y in [-0.2, 0.2], chosen by the
@@ -33,9 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from sadem.sim.geometry import mat_to_quat, quat_to_mat, rot_z, upright_rotation, wrap_angle, yaw_of
-from sadem.sim.grasp import is_upright
+from sadem.sim.grasp import GripperSpec, is_upright
 from sadem.sim.objects import ObjectSpec
-from sadem.sim.poses import StablePoses, rest_height
+from sadem.sim.poses import StablePoses, initial_candidates, rest_height
 from sadem.sim.scene import Panel
 
 ACTION_TYPES = ("poke", "flip")
@@ -54,6 +55,7 @@ class TaskConfig:
     poke_jitter_yaw: float = np.deg2rad(10.0)
     flip_facing: float = np.deg2rad(60.0)
     flip_gap: float = 0.002
+    gripper: GripperSpec = GripperSpec()
 
 
 @dataclass(frozen=True)
@@ -75,12 +77,14 @@ def horizontal_radius(obj: ObjectSpec, rot: np.ndarray) -> float:
 
 
 def sample_initial(
-    obj: ObjectSpec, poses: StablePoses, panels: tuple[Panel, ...], rng: np.random.Generator, cfg: TaskConfig
+    obj: ObjectSpec,
+    poses: StablePoses,
+    panels: tuple[Panel, ...],
+    rng: np.random.Generator,
+    cfg: TaskConfig,
 ) -> Pose:
     """A random stable non-graspable pose inside the bin, clear of the panels."""
-    candidates = poses.non_graspable(cfg.upright_tol)
-    if len(candidates) == 0:
-        candidates = np.arange(len(poses.heights))
+    candidates = initial_candidates(obj, cfg.gripper, cfg.upright_tol)
     p = poses.probabilities[candidates] / poses.probabilities[candidates].sum()
     k = candidates[rng.choice(len(candidates), p=p)]
     rot = rot_z(rng.uniform(0, 2 * np.pi)) @ poses.rotations[k]
@@ -125,7 +129,8 @@ def flip_target(obj: ObjectSpec, init: Pose, panels: tuple[Panel, ...], cfg: Tas
     facing = [
         p
         for p in panels
-        if np.linalg.norm(z0) > 1e-6 and (z0 / np.linalg.norm(z0)) @ np.asarray(p.normal) >= np.cos(cfg.flip_facing)
+        if np.linalg.norm(z0) > 1e-6
+        and (z0 / np.linalg.norm(z0)) @ np.asarray(p.normal) >= np.cos(cfg.flip_facing)
     ]
     panel = min(facing or panels, key=lambda p: float(p.distance(xy0)))
     normal = np.asarray(panel.normal)
