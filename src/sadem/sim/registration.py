@@ -2,7 +2,7 @@
 
 import gymnasium as gym
 
-ENV_IDS = ("sadem/Manipulate-v0",)
+ENV_IDS = ("sadem/Manipulate-v0", "sadem/Decide-v0")
 
 
 def register_envs() -> None:
@@ -11,5 +11,11 @@ def register_envs() -> None:
         gym.register(
             id="sadem/Manipulate-v0",
             entry_point="sadem.sim.envs:ManipulateEnv",
+            max_episode_steps=None,
+        )
+    if "sadem/Decide-v0" not in gym.registry:
+        gym.register(
+            id="sadem/Decide-v0",
+            entry_point="sadem.sim.decide:DecideEnv",
             max_episode_steps=None,
         )

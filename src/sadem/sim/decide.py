@@ -1,0 +1,562 @@
+"""Gymnasium environment of the SA-DEM high-level decision (``sadem/Decide-v0``)."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from scipy.spatial.transform import Rotation
+
+from sadem.reward.continuous import (
+    high_level_reward,
+    intersects_environment,
+    position_distance,
+    quaternion_distance,
+    success_rate,
+)
+from sadem.reward.success_map import (
+    STRATEGIES,
+    SuccessFunction,
+    SuccessMap,
+    load_map_directory,
+    synthetic_success_probability,
+)
+from sadem.sim.envs import LAYOUTS, STIFFNESS_MODES, WORLD_BOUND, Randomization
+from sadem.sim.geometry import mat_to_quat, upright_rotation, yaw_of
+from sadem.sim.grasp import GripperSpec
+from sadem.sim.grasp_prior import GraspPriorConfig, grasp_database
+from sadem.sim.objects import ObjectSpec, resolve_objects
+from sadem.sim.pointcloud import (
+    PLANE,
+    MeshSurfaceSource,
+    SurfaceSamples,
+    sample_surface,
+    visible_mask,
+)
+from sadem.sim.poses import rest_height, stable_poses
+from sadem.sim.primitives import settle
+from sadem.sim.probing import ProbeConfig, probe
+from sadem.sim.scene import LayoutConfig, Scene, SceneConfig, sample_layout
+from sadem.sim.stiffness import RIGID_K
+from sadem.sim.task import Pose, TaskConfig, flip_target, poke_target, sample_initial
+
+__all__ = ["DecideEnv", "HighLevelRewardConfig", "SHIPPED_MAPS", "decode_action", "plane_subset"]
+
+SHIPPED_MAPS = Path(__file__).resolve().parent.parent / "reward" / "maps"
+"""Success maps shipped with the package (used when ``maps`` is not given)."""
+
+MAX_FORCE = 10.0
+"""Upper bound (N) of the observed press forces; the presses ask for at most 1.5 N."""
+
+
+@dataclass(frozen=True)
+class HighLevelRewardConfig:
+    """Constants of the reward (Eq. 5-6) that the paper leaves open.
+
+    * ``phi1`` (1 / rad): ``exp(-phi1 D_ori)`` is 0.59 at 30 degrees off the suggested
+      orientation and 0.04 upside down, so orientation dominates the shaping.
+    * ``phi2`` (1 / m): ``exp(-phi2 D_pos)`` is 0.37 at 10 cm from the suggested position
+      (a map cell is 4 cm); D_pos is measured in the plane (x, y), since the planned z
+      follows from the orientation (the rest height).
+    * ``r_col``: -1, so a colliding plan always scores below every non-colliding one
+      (those lie in [-1, 0]).
+    * ``k_low``, ``k_high`` (N/m): Eq. 5's transition thresholds. Soft objects have k_s
+      in [40, 160] N/m and are all below ``k_low = 200`` (pure S_flip); the transition
+      spans 200-1000 N/m, where the prototype of DESIGN.md sec. 3a found that poke
+      already fails (500 N/m); rigid objects (inf) take S_poke.
+    * ``kappa_distance``: Eq. 5's kappa measured in normalized stiffness (see
+      :func:`sadem.reward.continuous.success_rate`), so Table 1's kappa constants are
+      unit-free; Table 1's kappa and sigma constants are the defaults of
+      ``success_rate``.
+    * ``collision_tolerance`` (m): the planned object may touch the floor and the
+      panels; deeper than 5 mm into the environment cloud counts as a collision.
+    * ``n_collision_points``, ``collision_wall_fraction``: the collision test uses a
+      denser environment cloud of the same layout (2048 points, half on the panels:
+      about one per cm^2 of panel), since the observed 256 points are ~5 cm apart.
+    """
+
+    phi1: float = 1.0
+    phi2: float = 10.0
+    r_col: float = -1.0
+    k_low: float = 200.0
+    k_high: float = 1000.0
+    kappa_distance: str = "normalized"
+    collision_tolerance: float = 0.005
+    n_collision_points: int = 2048
+    collision_wall_fraction: float = 0.5
+
+
+def plane_subset(env_points: np.ndarray, env_labels: np.ndarray) -> np.ndarray:
+    """The plane (floor) points ``(N_p, 3)`` of P^env: the candidate target positions.
+
+    In Decide-v0's observations they are exactly ``env_points[:N_p]``, in this order.
+    """
+    return np.asarray(env_points)[np.asarray(env_labels) == PLANE]
+
+
+def decode_action(action: np.ndarray) -> tuple[int, np.ndarray, str]:
+    """Split a Decide-v0 action ``(5,)``: plane-point index, rotation matrix ``(3, 3)``
+    (extrinsic x-y-z Euler angles) and action type (``"poke"`` / ``"flip"``).
+
+    No range check (the env checks against its own plane subset).
+    """
+    a = np.asarray(action, dtype=np.float64).reshape(-1)
+    rot = Rotation.from_euler("xyz", a[1:4]).as_matrix()
+    return int(round(a[0])), rot, "flip" if a[4] > 0.0 else "poke"
+
+
+MapSet = Mapping[tuple[str, str, float], SuccessMap]
+
+
+class DecideEnv(gym.Env):
+    """The high-level decision of SA-DEM: where and how to put the object, one step.
+
+    ## Description
+    The paper's high-level agent (SA-DEM Sec. IV-B, Fig. 4). A non-graspable object
+    lies in a bin with four side panels. The robot first explores the object's
+    stiffness by pressing it (:mod:`sadem.sim.probing`), then the agent chooses a
+    target pose on the floor (a point of the plane subset of the environment cloud
+    and an orientation) and the manipulation strategy (poke or flip) that the
+    low-level agent (``sadem/Manipulate-v0``) would use to get there. The reward is
+    the data-driven continuous reward of Eq. 5-6, read from success-rate maps: no
+    low-level motion is simulated. One decision per episode.
+
+    ## Observation
+    ``Dict`` (world frame, metres):
+
+    * ``env_points`` ``(N_e, 3)`` float32: P^env, floor then panel points. The first
+      ``N_p`` rows (``env.n_plane_points``) are the plane subset, the candidate target
+      positions; the rest are wall points.
+    * ``env_labels`` ``(N_e,)`` float32: 0.0 plane, 1.0 wall.
+    * ``contact_clouds`` ``(T, N_t, 3)`` float32: P_t^con for the T presses, in press
+      order: row 0 of each is the fingertip offset position, the others the nearest
+      points of the pressed face, dented by the compression ``|F_t| / k_s`` (0 for rigid
+      objects), with 0.5 mm noise (:mod:`sadem.sim.probing`).
+    * ``contact_forces`` ``(T,)`` float32: the measured press forces (N), ramping over
+      0.5-1.5 N; with the clouds they determine k_s
+      (:func:`sadem.sim.probing.estimate_stiffness`).
+    * ``grasp_points`` ``(N_g, 3)`` float32: P^gsp, the grasp-region prior of the object
+      (:mod:`sadem.sim.grasp_prior`) in its current pose.
+    * ``grasp_labels`` ``(N_g,)`` float32: 1.0 graspable, 0.0 non-graspable.
+
+    ## Action
+    ``Box((5,), float32)``:
+
+    * ``a[0]``: index of the target position in the plane subset, i.e. in
+      ``env_points[:N_p]``, rounded to the nearest integer, in ``[0, N_p - 1]``. The
+      object's centre goes to that point's (x, y).
+    * ``a[1:4]``: target orientation as Euler angles (alpha, beta, theta) in
+      ``[0, 2 pi]`` about the world x, y and z axes, extrinsic (``R = Rz Ry Rx``), so
+      ``(0, 0, theta)`` is the graspable z-up pose with yaw theta, the map's theta_z.
+    * ``a[4]``: action type in ``[-1, 1]``: ``<= 0`` poke, ``> 0`` flip.
+
+    The planned position's z is the rest height of the object in the planned
+    orientation (the lowest hull vertex on the floor). :func:`decode_action` splits
+    an action; ``info["planned_pos"]``, ``info["planned_quat"]`` and
+    ``info["action_type"]`` give the target that the low level would receive.
+
+    ## Reward
+    Eq. 6: ``S * exp(-(phi1 D_ori + phi2 D_pos)) + R_col - 1`` in ``[-2, 0]``.
+
+    * ``S``: Eq. 5 at the episode's k_s (rigid: inf) from ``S_flip`` and ``S_poke``,
+      the success maps of the object interpolated at the planned (x, y, theta_z),
+      theta_z the yaw of the nearest z-up orientation (the map's domain is graspable
+      poses; a tilted plan is penalized through D_ori). For each strategy the map whose
+      stiffness is nearest the episode's (in log k_s; rigid takes a rigid map when
+      there is one) is used. Without a map for the object, an analytic stand-in
+      (:func:`sadem.reward.success_map.synthetic_success_probability`, shaped like
+      Fig. 8) is used and ``info["map_source"]`` says ``"analytic"``.
+    * ``D_ori`` (rad), ``D_pos`` (m, in x-y): distances to the suggested pose of the
+      chosen strategy, the rule of Sec. IV-B as :mod:`sadem.sim.task` implements it
+      for the low-level targets: poke tips the object up in place (no placement
+      jitter), flip stands it against the nearest supporting panel.
+    * ``R_col``: ``r_col`` when the object's convex parts in the planned pose
+      penetrate the environment cloud (panels, floor) by more than the tolerance.
+
+    Constants: :class:`HighLevelRewardConfig`. ``info`` carries every component:
+    ``S``, ``S_flip``, ``S_poke``, ``D_ori``, ``D_pos``, ``collides``, ``R_col``,
+    ``suggested_pos``, ``suggested_quat``, ``map_source``, ``k_s``, ``stiffness``.
+
+    ## Starting State
+    Object: a stable non-graspable pose, random yaw and x, y in the bin, settled, then
+    pressed T times and settled again. Panel layout ``fixed`` or ``random``. Stiffness
+    rigid (inf) or soft (k_s log-uniform in [40, 160] N/m); mass, floor friction and
+    size scale randomized as in Manipulate-v0 (:class:`sadem.sim.envs.Randomization`).
+
+    ## Episode End
+    Terminated after the one step (the decision); never truncated.
+
+    ## Arguments
+    * ``objects``: a set name, an object name, or a list of names / ``ObjectSpec``.
+    * ``stiffness``: ``rigid``, ``soft`` or ``mixed`` (half each).
+    * ``layout``: ``fixed`` or ``random``.
+    * ``maps``: success maps: a directory of map files
+      (:func:`sadem.reward.success_map.load_map_directory`), a dict keyed by
+      ``(object_name, strategy, stiffness)``, or ``None`` for the maps shipped in
+      ``sadem/reward/maps`` (the rectangular box, measured with the scripted strategies)
+      when present, else the analytic stand-in.
+    * ``n_env_points`` (256), ``n_grasp_points`` (256): cloud sizes; ``probe`` (a
+      :class:`~sadem.sim.probing.ProbeConfig`: T = 4 presses, N_t = 32 points).
+    * ``reward``: :class:`HighLevelRewardConfig`; ``gripper``, ``grasp_prior``,
+      ``source``, ``task``, ``scene``, ``randomization``: config objects.
+
+    ``reset(options=...)`` accepts ``object``, ``stiffness`` (``rigid``/``soft``) and
+    ``k_s``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        objects: str | list | tuple | ObjectSpec = "single",
+        stiffness: str = "mixed",
+        layout: str = "fixed",
+        maps: str | os.PathLike[str] | MapSet | None = None,
+        n_env_points: int = 256,
+        n_grasp_points: int = 256,
+        probe: ProbeConfig | None = None,
+        reward: HighLevelRewardConfig | None = None,
+        gripper: GripperSpec | None = None,
+        grasp_prior: GraspPriorConfig | None = None,
+        source: MeshSurfaceSource | None = None,
+        task: TaskConfig | None = None,
+        scene: SceneConfig | None = None,
+        randomization: Randomization | None = None,
+    ):
+        _check_choice("stiffness", stiffness, STIFFNESS_MODES)
+        _check_choice("layout", layout, LAYOUTS)
+        if n_env_points < 2 or n_grasp_points < 1:
+            raise ValueError(
+                f"n_env_points must be >= 2 and n_grasp_points >= 1, got {n_env_points}, "
+                f"{n_grasp_points}"
+            )
+        self.objects = resolve_objects(objects)
+        self.stiffness_mode = stiffness
+        self.layout = layout
+        self.probe_cfg = probe or ProbeConfig()
+        self.reward_cfg = reward or HighLevelRewardConfig()
+        self.gripper = gripper or GripperSpec()
+        self.grasp_cfg = grasp_prior or GraspPriorConfig()
+        self.source = source or MeshSurfaceSource(n_env_points=n_env_points)
+        self.task = task or TaskConfig()
+        self.scene_cfg = scene or SceneConfig()
+        self.randomization = randomization or Randomization()
+        self.layout_cfg = LayoutConfig()
+        self.n_env_points = self.source.n_env_points
+        self.n_wall_points = int(round(self.n_env_points * self.source.wall_fraction))
+        self.n_plane_points = self.n_env_points - self.n_wall_points
+        if self.n_plane_points < 1:
+            raise ValueError(
+                f"the env cloud has no plane points (n_env_points={self.n_env_points}, "
+                f"wall_fraction={self.source.wall_fraction})"
+            )
+        self.n_grasp_points = n_grasp_points
+        self._collision_source = MeshSurfaceSource(
+            n_env_points=self.reward_cfg.n_collision_points,
+            wall_fraction=self.reward_cfg.collision_wall_fraction,
+            floor_half=self.source.floor_half,
+        )
+        self._maps, self.map_origin = _load_maps(maps)
+        self._functions: dict[tuple[str, str, float], SuccessFunction] = {}
+
+        t, n_t = self.probe_cfg.n_presses, self.probe_cfg.n_points
+        b = WORLD_BOUND
+        self.observation_space = spaces.Dict(
+            {
+                "env_points": spaces.Box(-b, b, (self.n_env_points, 3), np.float32),
+                "env_labels": spaces.Box(0.0, 1.0, (self.n_env_points,), np.float32),
+                "contact_clouds": spaces.Box(-b, b, (t, n_t, 3), np.float32),
+                "contact_forces": spaces.Box(0.0, MAX_FORCE, (t,), np.float32),
+                "grasp_points": spaces.Box(-b, b, (n_grasp_points, 3), np.float32),
+                "grasp_labels": spaces.Box(0.0, 1.0, (n_grasp_points,), np.float32),
+            }
+        )
+        two_pi = 2.0 * math.pi
+        self.action_space = spaces.Box(
+            low=np.array([0.0, 0.0, 0.0, 0.0, -1.0], dtype=np.float32),
+            high=np.array([self.n_plane_points - 1, two_pi, two_pi, two_pi, 1.0], dtype=np.float32),
+            dtype=np.float32,
+        )
+        self._scenes: dict[tuple[str, float], Scene] = {}
+        self._samples: dict[str, SurfaceSamples] = {}
+        self._scene: Scene | None = None
+        self._done = True
+
+    # -- episode ---------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        options = dict(options or {})
+        unknown = set(options) - {"object", "stiffness", "k_s"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; use object, stiffness, k_s")
+
+        obj = self._pick_object(options.get("object"), rng)
+        scale = float(rng.choice(self.randomization.size_scales))
+        scene = self._get_scene(obj, scale)
+        self._scene, self._obj = scene, scene.obj
+        stiffness = options.get("stiffness") or _draw(self.stiffness_mode, ("rigid", "soft"), rng)
+        _check_choice("stiffness", stiffness, ("rigid", "soft"))
+        self.stiffness = stiffness
+        if stiffness == "rigid":
+            self.k_s = RIGID_K
+        else:
+            k_s = options.get("k_s")
+            self.k_s = float(k_s) if k_s is not None else self.randomization.stiffness.sample(rng)
+            if not 0.0 < self.k_s < math.inf:
+                raise ValueError(f"k_s of a soft object must be finite and > 0, got {k_s!r}")
+
+        panels = sample_layout(rng, self.layout, self.scene_cfg, self.layout_cfg)
+        self.panels = panels
+        scene.set_layout(panels)
+        r = self.randomization
+        scene.set_physics(
+            mass=scene.nominal_mass * rng.uniform(*r.mass_scale),
+            floor_friction=rng.uniform(*r.floor_friction),
+        )
+        mujoco.mj_resetData(scene.model, scene.data)
+        init = sample_initial(self._obj, stable_poses(self._obj), panels, rng, self.task)
+        scene.set_object_pose(init.pos, init.quat)
+        scene.park_gripper()
+        mujoco.mj_forward(scene.model, scene.data)
+        settle(scene)
+
+        # Stiffness exploration on the cloud observed from the reset pose.
+        samples = self._surface(obj)
+        pose = self._current_pose()
+        points = samples.points * scale @ pose.rot.T + pose.pos
+        normals = samples.normals @ pose.rot.T
+        visible = visible_mask(points, normals, np.asarray(self.source.cameras))
+        result = probe(scene, points[visible], normals[visible], self.k_s, rng, self.probe_cfg)
+        self.probe_result = result
+        self.initial = self._current_pose()
+
+        env_points, env_labels = self.source.env_cloud(panels, rng)
+        order = np.argsort(env_labels != PLANE, kind="stable")
+        env_points, env_labels = env_points[order], env_labels[order]
+        if int((env_labels == PLANE).sum()) != self.n_plane_points:
+            raise RuntimeError(
+                f"the point-cloud source gave {int((env_labels == PLANE).sum())} plane points, "
+                f"expected {self.n_plane_points}"
+            )
+        self._collision_points, self._collision_labels = self._collision_source.env_cloud(
+            panels, rng
+        )
+        database = grasp_database(self._obj, self.gripper, self.grasp_cfg)
+        pick = rng.choice(
+            len(database.labels),
+            size=self.n_grasp_points,
+            replace=len(database.labels) < self.n_grasp_points,
+        )
+        grasp_points, grasp_labels = database.in_pose(self.initial.pos, self.initial.rot)
+        b = WORLD_BOUND
+        self._obs = {
+            "env_points": np.clip(env_points, -b, b).astype(np.float32),
+            "env_labels": env_labels.astype(np.float32),
+            "contact_clouds": np.clip(result.clouds, -b, b).astype(np.float32),
+            "contact_forces": np.clip(result.forces, 0.0, MAX_FORCE).astype(np.float32),
+            "grasp_points": np.clip(grasp_points[pick], -b, b).astype(np.float32),
+            "grasp_labels": grasp_labels[pick].astype(np.float32),
+        }
+        self._done = False
+        return self._observation(), self._base_info()
+
+    def step(self, action):
+        if self._scene is None:
+            raise RuntimeError("call reset() before step()")
+        if self._done:
+            raise RuntimeError("the episode has ended (one decision per episode); call reset()")
+        index, rot, action_type = self._parse_action(action)
+        cfg = self.reward_cfg
+        xy = self._obs["env_points"][index, :2].astype(np.float64)
+        planned = Pose(np.r_[xy, rest_height(self._obj, rot)], mat_to_quat(rot))
+        theta = yaw_of(upright_rotation(rot))
+
+        s_flip, src_flip = self._map_value("flip", xy, theta)
+        s_poke, src_poke = self._map_value("poke", xy, theta)
+        s = float(
+            success_rate(
+                self.k_s, s_flip, s_poke, cfg.k_low, cfg.k_high, kappa_distance=cfg.kappa_distance
+            )
+        )
+        suggested = self._suggested(action_type)
+        d_ori = float(quaternion_distance(planned.quat, suggested.quat))
+        d_pos = float(position_distance(xy, suggested.pos[:2]))
+        collides = self._collides(planned)
+        reward = float(
+            high_level_reward(s, d_ori, d_pos, np.bool_(collides), cfg.phi1, cfg.phi2, cfg.r_col)
+        )
+        self._done = True
+        info = self._base_info()
+        info.update(
+            {
+                "action_type": action_type,
+                "plane_index": index,
+                "planned_pos": planned.pos.copy(),
+                "planned_quat": planned.quat.copy(),
+                "planned_yaw": float(np.mod(theta, 2.0 * math.pi)),
+                "S": s,
+                "S_flip": s_flip,
+                "S_poke": s_poke,
+                "D_ori": d_ori,
+                "D_pos": d_pos,
+                "collides": bool(collides),
+                "R_col": cfg.r_col if collides else 0.0,
+                "suggested_pos": suggested.pos.copy(),
+                "suggested_quat": suggested.quat.copy(),
+                "map_source": {"flip": src_flip, "poke": src_poke},
+            }
+        )
+        return self._observation(), reward, True, False, info
+
+    # -- internals -------------------------------------------------------------------
+
+    def _observation(self) -> dict:
+        return {key: value.copy() for key, value in self._obs.items()}
+
+    def _base_info(self) -> dict:
+        return {
+            "object": self._obj.name,
+            "stiffness": self.stiffness,
+            "k_s": float(self.k_s),
+            "initial_pos": self.initial.pos.copy(),
+            "initial_quat": self.initial.quat.copy(),
+            "map_origin": self.map_origin,
+        }
+
+    def _pick_object(self, name: str | None, rng: np.random.Generator) -> ObjectSpec:
+        if name is None:
+            return self.objects[int(rng.integers(len(self.objects)))]
+        for obj in self.objects:
+            if obj.name == name:
+                return obj
+        raise ValueError(
+            f"object {name!r} is not in this env's set {[o.name for o in self.objects]}"
+        )
+
+    def _get_scene(self, obj: ObjectSpec, scale: float) -> Scene:
+        key = (obj.fingerprint(), scale)
+        if key not in self._scenes:
+            self._scenes[key] = Scene(obj.scaled(scale), self.scene_cfg)
+        return self._scenes[key]
+
+    def _surface(self, obj: ObjectSpec) -> SurfaceSamples:
+        key = obj.fingerprint()
+        if key not in self._samples:
+            self._samples[key] = sample_surface(obj)
+        return self._samples[key]
+
+    def _current_pose(self) -> Pose:
+        pos, quat = self._scene.object_pose()
+        quat = quat / np.linalg.norm(quat)
+        return Pose(pos, quat)
+
+    def _parse_action(self, action) -> tuple[int, np.ndarray, str]:
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (5,):
+            raise ValueError(
+                "action must have 5 entries (plane-point index, Euler x, y, z, type), got "
+                f"shape {np.shape(action)}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        n = self.n_plane_points
+        if not -0.5 <= a[0] < n - 0.5:
+            raise ValueError(
+                f"plane-point index {a[0]} is out of range [0, {n - 1}] (the plane subset is "
+                f"env_points[:{n}])"
+            )
+        tol = 1e-4
+        if ((a[1:4] < -tol) | (a[1:4] > 2.0 * math.pi + tol)).any():
+            raise ValueError(f"Euler angles must lie in [0, 2 pi], got {a[1:4].tolist()}")
+        if not -1.0 - tol <= a[4] <= 1.0 + tol:
+            raise ValueError(f"action type must lie in [-1, 1], got {a[4]}")
+        return decode_action(a)
+
+    def _map_value(self, strategy: str, xy: np.ndarray, theta: float) -> tuple[float, str]:
+        key = _nearest_map(self._maps, self._obj.name, strategy, self.k_s)
+        if key is None:
+            return float(synthetic_success_probability(strategy, xy[0], xy[1], theta)), "analytic"
+        if key not in self._functions:
+            self._functions[key] = SuccessFunction(self._maps[key])
+        return float(self._functions[key](xy[0], xy[1], theta)), "measured"
+
+    def _suggested(self, action_type: str) -> Pose:
+        if action_type == "poke":
+            exact = replace(self.task, poke_jitter_xy=0.0, poke_jitter_yaw=0.0)
+            # No jitter: the generator is only consumed, so a fixed one keeps the env's.
+            return poke_target(self._obj, self.initial, np.random.default_rng(0), exact)
+        return flip_target(self._obj, self.initial, self.panels, self.task)
+
+    def _collides(self, planned: Pose) -> bool:
+        tol = self.reward_cfg.collision_tolerance
+        for part in self._obj.parts:
+            hull = np.asarray(part.trimesh().convex_hull.vertices)
+            world = hull @ planned.rot.T + planned.pos
+            if intersects_environment(
+                world,
+                self._collision_points,
+                self._collision_labels,
+                floor_z=0.0,
+                tolerance=tol,
+            ):
+                return True
+        return False
+
+
+def _load_maps(maps) -> tuple[dict[tuple[str, str, float], SuccessMap], str]:
+    """The map set and a description of where it came from."""
+    if maps is None:
+        if SHIPPED_MAPS.is_dir() and any(SHIPPED_MAPS.glob("*.npz")):
+            return load_map_directory(SHIPPED_MAPS), f"shipped ({SHIPPED_MAPS})"
+        return {}, "analytic"
+    if isinstance(maps, str | os.PathLike):
+        return load_map_directory(maps), f"directory ({maps})"
+    if isinstance(maps, Mapping):
+        out = {}
+        for key, smap in maps.items():
+            if not isinstance(smap, SuccessMap):
+                raise ValueError(f"maps[{key!r}] must be a SuccessMap, got {type(smap).__name__}")
+            out[(smap.meta.object_name, smap.meta.strategy, smap.meta.stiffness)] = smap
+        return out, "dict"
+    raise ValueError(
+        f"maps must be a directory, a dict of SuccessMap or None, got {type(maps).__name__}"
+    )
+
+
+def _nearest_map(
+    maps: Mapping[tuple[str, str, float], SuccessMap], name: str, strategy: str, k_s: float
+) -> tuple[str, str, float] | None:
+    """Key of the map for ``name`` and ``strategy`` with the stiffness nearest ``k_s``
+    (log scale; a rigid object prefers a rigid map, a soft one a soft map)."""
+    if strategy not in STRATEGIES:
+        raise ValueError(f"unknown strategy {strategy!r}; use one of {list(STRATEGIES)}")
+    keys = [k for k in maps if k[0] == name and k[1] == strategy and maps[k].is_complete]
+    if not keys:
+        return None
+    same_kind = [k for k in keys if math.isinf(k[2]) == math.isinf(k_s)]
+    keys = same_kind or keys
+
+    def gap(key: tuple[str, str, float]) -> float:
+        if math.isinf(key[2]) or math.isinf(k_s):
+            return 0.0 if key[2] == k_s else math.inf
+        return abs(math.log(key[2]) - math.log(k_s))
+
+    return min(keys, key=lambda k: (gap(k), -k[2]))
+
+
+def _draw(mode: str, choices: tuple[str, ...], rng: np.random.Generator) -> str:
+    return choices[int(rng.integers(len(choices)))] if mode == "mixed" else mode
+
+
+def _check_choice(name: str, value, choices) -> None:
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}; use one of {list(choices)}")
