@@ -130,6 +130,10 @@ def test_reset_options_are_checked():
         env.reset(seed=0, options={"object": "mug"})
     with pytest.raises(ValueError, match="colour"):
         env.reset(seed=0, options={"colour": "red"})
+    with pytest.raises(ValueError, match="-5"):
+        env.reset(seed=0, options={"stiffness": "soft", "k_s": -5.0})
+    with pytest.raises(ValueError, match="target"):
+        env.reset(seed=0, options={"target": (0.0, np.nan, 0.0)})
     env.close()
 
 

@@ -194,11 +194,16 @@ class ManipulateEnv(gym.Env):
             self.stiffness_mode, ("rigid", "soft"), rng
         )
         _check_choice("stiffness", stiffness, ("rigid", "soft"))
-        self.k_s = (
-            RIGID_K
-            if stiffness == "rigid"
-            else float(options.get("k_s") or self.randomization.stiffness.sample(rng))
-        )
+        if stiffness == "rigid":
+            self.k_s = RIGID_K
+        elif options.get("k_s") is not None:
+            self.k_s = float(options["k_s"])
+            if not (0.0 < self.k_s < np.inf):
+                raise ValueError(
+                    f"k_s of a soft object must be finite and > 0, got {options['k_s']!r}"
+                )
+        else:
+            self.k_s = self.randomization.stiffness.sample(rng)
         self.stiffness = stiffness
         self.action_type = options.get("action_type") or self._draw(
             self.action_type_mode, ACTION_TYPES, rng
