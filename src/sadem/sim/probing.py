@@ -331,7 +331,9 @@ def dent_depths(clouds: np.ndarray, dent_radius: float = ProbeConfig.dent_radius
     faces: cylinders, lathes) minus the dent model,
     ``h_i = q(u_i, v_i) - delta * exp(-(d_i / dent_radius)^2)`` (``q``: a quadratic
     polynomial; ``u, v``: tangent coordinates, ``d_i``: their norm), and ``delta`` is
-    returned. A rigid patch gives values around 0 of either sign.
+    returned. A rigid patch gives values around 0 of either sign. The patch must reach
+    well beyond the dent (about two dent radii) for the quadric and the dent to
+    separate, as the 32 nearest points of the observed cloud (about one per cm^2) do.
     """
     clouds = np.asarray(clouds, dtype=np.float64)
     if clouds.ndim != 3 or clouds.shape[2] != 3 or clouds.shape[1] < 4:
