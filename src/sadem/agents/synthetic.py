@@ -14,9 +14,9 @@ effectiveness ``e`` depends on the action type (the critic's condition input):
 * flip (1): ``e = max(0, n_i . d)``: pulling along the normal, so the best point has its
   normal along the goal.
 
-The reward is the decrease of the distance to the goal, so returns are positive and the
-optimal return is known (:meth:`PerPointPushEnv.optimal_return`). Episodes last
-``horizon`` steps (truncation).
+The reward is the decrease of the distance to the goal (times ``reward_scale``), so
+returns are positive and the optimal return is known
+(:meth:`PerPointPushEnv.optimal_return`). Episodes last ``horizon`` steps (truncation).
 """
 
 from __future__ import annotations
@@ -53,12 +53,14 @@ class PerPointPushEnv(gym.Env):
         stride: float = 0.05,
         radius: float = 0.04,
         action_type: str = "mixed",
+        reward_scale: float = 1.0,
     ) -> None:
         if action_type not in ("poke", "flip", "mixed"):
             raise ValueError(f"action_type must be poke, flip or mixed, got {action_type!r}")
         self.n_o, self.n_e = n_object_points, n_env_points
         self.horizon, self.stride, self.radius = horizon, stride, radius
         self.action_type_mode = action_type
+        self.reward_scale = reward_scale
         pts = spaces.Box(-np.inf, np.inf, (n_object_points, 3), np.float32)
         self.observation_space = spaces.Dict(
             {
@@ -139,7 +141,7 @@ class PerPointPushEnv(gym.Env):
         before = self.distance
         self.centre = self.centre + self.motion(index, direction / norm)
         self.t += 1
-        reward = before - self.distance
+        reward = self.reward_scale * (before - self.distance)
         info = {"distance": self.distance, "is_success": self.distance < 0.03}
         return self._obs(), reward, False, self.t >= self.horizon, info
 

@@ -1,0 +1,137 @@
+"""HybridTD3 save/load, seeding, and the train/eval command line (synthetic env)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.env_util import make_vec_env
+
+from sadem.agents.commands import add_bench_commands, add_commands, load_low_level
+from sadem.agents.config import get_preset, make_model
+from sadem.agents.synthetic import PerPointPushEnv
+from sadem.agents.td3 import HybridTD3
+
+
+def short_run(seed):
+    env = make_vec_env(lambda: PerPointPushEnv(32, 32), n_envs=2, seed=seed)
+    model = make_model(get_preset("cpu", learning_starts=64, buffer_size=1_000), env, seed=seed)
+    model.learn(96)
+    return model, env
+
+
+def test_save_load_round_trip_gives_identical_actions(tmp_path):
+    model, env = short_run(0)
+    obs = env.reset()
+    before, _ = model.predict(obs, deterministic=True)
+    model.save(tmp_path / "m.zip")
+    loaded = HybridTD3.load(tmp_path / "m.zip")
+    after, _ = loaded.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(before, after)
+    assert loaded.preset == "cpu"
+    assert loaded.critic_updates_per_step == 2.0
+
+
+def test_same_seed_same_result():
+    a, _ = short_run(3)
+    b, _ = short_run(3)
+    c, _ = short_run(4)
+    pa, pb, pc = (torch.cat([p.flatten() for p in m.policy.parameters()]) for m in (a, b, c))
+    assert torch.equal(pa, pb)
+    assert not torch.equal(pa, pc)
+
+
+def run_cli(argv):
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="sadem")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_commands(sub)
+    bench = sub.add_parser("bench").add_subparsers(dest="bench_target", required=True)
+    add_bench_commands(bench)
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def test_train_resume_and_eval_cli(tmp_path, capsys, monkeypatch):
+    import sadem.agents.training as training
+
+    # A short warm-up so that a CI-sized run trains at all.
+    real_get_preset = training.get_preset
+    monkeypatch.setattr(
+        training, "get_preset", lambda name: real_get_preset(name, learning_starts=40)
+    )
+    run = tmp_path / "run"
+    common = ["--env", "synthetic", "--n-envs", "1", "--seed", "1", "--no-progress"]
+    assert (
+        run_cli(
+            [
+                "train",
+                "low",
+                "--out",
+                str(run),
+                "--total-steps",
+                "60",
+                "--checkpoint-every",
+                "30",
+                "--eval-every",
+                "30",
+                "--eval-episodes",
+                "2",
+                *common,
+            ]
+        )
+        == 0
+    )
+    assert json.loads((run / "latest.json").read_text())["steps"] == 60
+    assert (run / "checkpoints" / "model_30.zip").is_file()
+    assert (run / "replay_buffer.pkl").is_file()
+    assert len((run / "evals.jsonl").read_text().splitlines()) == 2
+    config = json.loads((run / "config.json").read_text())
+    assert config["agent"]["name"] == "cpu" and config["run"]["total_steps"] == 60
+
+    with pytest.raises(ValueError, match="already holds a run"):
+        run_cli(["train", "low", "--out", str(run), *common])
+    with pytest.raises(ValueError, match="preset 'cpu', not 'paper'"):
+        run_cli(["train", "low", "--resume", str(run), "--preset", "paper", *common])
+    assert run_cli(["train", "low", "--resume", str(run), "--total-steps", "90", *common]) == 0
+    assert json.loads((run / "latest.json").read_text())["steps"] == 90
+    assert load_low_level(run).num_timesteps == 90
+
+    capsys.readouterr()
+    out = tmp_path / "eval.json"
+    assert (
+        run_cli(
+            [
+                "eval",
+                "low",
+                "--checkpoint",
+                str(run),
+                "--episodes",
+                "3",
+                "--seed",
+                "5",
+                "--env",
+                "synthetic",
+                "--json",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    printed = json.loads(capsys.readouterr().out)
+    assert {"success_rate", "success_rate_rigid", "success_rate_soft", "episodes"} <= set(printed)
+    assert printed["episodes"] == 3
+    assert json.loads(out.read_text())["episodes"] == 3
+
+    with pytest.raises(ValueError, match="preset 'cpu', not 'paper'"):
+        run_cli(
+            ["eval", "low", "--checkpoint", str(run), "--preset", "paper", "--env", "synthetic"]
+        )
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        run_cli(["eval", "low", "--checkpoint", str(tmp_path / "nope.zip")])
+    bogus = tmp_path / "bogus.zip"
+    bogus.write_text("not a model")
+    with pytest.raises(ValueError, match="not a Stable-Baselines3 checkpoint"):
+        run_cli(["eval", "low", "--checkpoint", str(bogus)])
