@@ -1,10 +1,12 @@
 """Speed of the simulation: env steps/s, overhead over bare physics, resets/s.
 
-One run of seeded random-action episodes is timed twice over: each ``env.step`` as a
-whole, and, inside it, every ``mujoco.mj_step`` call (a timer around the C call; two
-clock reads per 10-substep chunk, well under 1 % of the chunk). ``overhead_vs_physics``
-is the step time over the physics time of the same substeps (1.0: no overhead), so it
-is measured on the same steps, under the same machine load, as ``env_steps_per_s``.
+Seeded random-action episodes are timed twice over: each ``env.step`` as a whole, and,
+inside it, every ``mujoco.mj_step`` call (a timer around the C call; two clock reads per
+10-substep chunk, well under 1 % of the chunk). ``overhead_vs_physics`` is the step time
+over the physics time of the same substeps (1.0: no overhead), so it is measured on the
+same steps, under the same machine load, as ``env_steps_per_s``. The run is split into
+``repeats`` blocks and each figure is the median over blocks, which keeps a burst of
+load from another process out of it.
 """
 
 from __future__ import annotations
@@ -19,8 +21,18 @@ import sadem.sim.primitives as primitives
 
 
 def bench_env(
-    n_steps: int = 300, n_resets: int = 300, seed: int = 0, objects: str = "single"
+    n_steps: int = 300,
+    n_resets: int = 300,
+    seed: int = 0,
+    objects: str = "single",
+    repeats: int = 3,
 ) -> dict[str, float]:
+    """Median figures over ``repeats`` blocks of ``n_steps`` steps and ``n_resets`` resets."""
+    blocks = [_bench_block(n_steps, n_resets, seed + 1000 * r, objects) for r in range(repeats)]
+    return {key: float(np.median([b[key] for b in blocks])) for key in blocks[0]}
+
+
+def _bench_block(n_steps: int, n_resets: int, seed: int, objects: str) -> dict[str, float]:
     env = gym.make("sadem/Manipulate-v0", objects=objects).unwrapped
     rng = np.random.default_rng(seed)
     physics = [0.0]

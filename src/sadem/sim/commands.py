@@ -24,6 +24,7 @@ def add_bench_commands(bench_subparsers: argparse._SubParsersAction) -> None:
     p = bench_subparsers.add_parser("env", help="env steps/s, overhead over bare physics, resets/s")
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--resets", type=int, default=300)
+    p.add_argument("--repeats", type=int, default=3, help="blocks; figures are medians")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_bench_env)
 
@@ -45,7 +46,7 @@ def _check_physics(args: argparse.Namespace) -> int:
 def _bench_env(args: argparse.Namespace) -> int:
     from sadem.sim.bench import bench_env
 
-    result = bench_env(n_steps=args.steps, n_resets=args.resets)
+    result = bench_env(n_steps=args.steps, n_resets=args.resets, repeats=args.repeats)
     if args.json:
         print(json.dumps(result))
         return 0

@@ -74,9 +74,10 @@ def _inside_convex(mesh: trimesh.Trimesh, points: np.ndarray, margin: float) -> 
 def visible_mask(
     points: np.ndarray, normals: np.ndarray, cameras: np.ndarray = CAMERAS
 ) -> np.ndarray:
-    """Points ``(M, 3)`` whose outward normal faces at least one camera ``(C, 3)``."""
-    to_cam = cameras[None, :, :] - points[:, None, :]
-    return (np.einsum("mk,mck->mc", normals, to_cam) > 0.0).any(axis=1)
+    """Points ``(M, 3)`` whose outward normal faces at least one camera ``(C, 3)``:
+    ``n . (c - p) > 0``, computed as ``n . c - n . p`` to stay in ``(M, C)``."""
+    facing = normals @ np.asarray(cameras).T - (normals * points).sum(axis=1, keepdims=True)
+    return (facing > 0.0).any(axis=1)
 
 
 class PointCloudSource(Protocol):

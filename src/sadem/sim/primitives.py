@@ -15,8 +15,9 @@ direction ``a``:
 The finger is a capsule whose bottom hemisphere is centred on the gripper origin, so
 the origin is driven to ``c + r n`` (``r``: finger radius) for the finger's surface to
 meet ``c``. Physics runs in chunks of ``control_substeps`` between control ticks
-(``mj_step(..., nstep)``): at each tick the mocap target advances and, for soft
-objects, the stiffness torque correction is refreshed from the contact forces.
+(``mj_step(..., nstep)``): at each tick (``control_substeps``, 20 ms) the mocap target
+advances; for soft objects the stiffness torque correction is refreshed from the
+contact forces every ``stiffness_substeps`` (20 ms).
 """
 
 from __future__ import annotations
@@ -37,11 +38,13 @@ class PrimitiveConfig:
     precontact: float = 0.03
     stride: float = 0.02
     n_strides: int = 3
-    approach_speed: float = 0.25
-    push_speed: float = 0.15
+    approach_speed: float = 0.4
+    push_speed: float = 0.2
     control_substeps: int = 10
+    stiffness_substeps: int = 10
     settle_time: float = 0.6
     settle_speed: float = 0.01
+    settle_substeps: int = 20
     min_finger_height: float = 0.002
     max_penetration: float = 0.003
     adhesive: bool = False
@@ -105,18 +108,17 @@ def execute(
         waypoints.append(nxt)
         speeds.append(cfg.push_speed)
 
-    soft = np.isfinite(k_s)
+    # Soft objects refresh the stiffness torque more often than the mocap target moves.
+    soft = bool(np.isfinite(k_s))
+    chunk = cfg.stiffness_substeps if soft else cfg.control_substeps
+    chunks_per_tick = max(1, cfg.control_substeps // chunk)
     for target in _path(waypoints, speeds, tick):
         d.mocap_pos[scene.mocap_id] = target
-        if soft:
-            points, forces = scene.gripper_contacts()
-            if len(points):
-                com = d.xipos[scene.object_body]
-                d.xfrc_applied[scene.object_body, 3:] = torque_correction(points, forces, com, k_s)
-            else:
-                d.xfrc_applied[scene.object_body, 3:] = 0.0
-        mujoco.mj_step(m, d, cfg.control_substeps)
-        substeps += cfg.control_substeps
+        for _ in range(chunks_per_tick):
+            if soft:
+                _apply_stiffness(scene, k_s)
+            mujoco.mj_step(m, d, chunk)
+        substeps += chunk * chunks_per_tick
     d.xfrc_applied[scene.object_body] = 0.0
 
     if not cfg.adhesive:
@@ -125,14 +127,27 @@ def execute(
     return PrimitiveResult(blocked=False, substeps=substeps)
 
 
+def _apply_stiffness(scene: Scene, k_s: float) -> None:
+    """Refresh the soft-object torque correction from the current contact forces."""
+    d = scene.data
+    points, forces = scene.gripper_contacts()
+    if len(points):
+        com = d.xipos[scene.object_body]
+        d.xfrc_applied[scene.object_body, 3:] = torque_correction(points, forces, com, k_s)
+    else:
+        d.xfrc_applied[scene.object_body, 3:] = 0.0
+
+
 def settle(scene: Scene, cfg: PrimitiveConfig = PrimitiveConfig()) -> int:
-    """Step until the object is still for two ticks, at most ``settle_time``; substeps used."""
+    """Step until the object is still at two checks ``settle_substeps`` apart, at most
+    ``settle_time``; returns the substeps used."""
     m, d = scene.model, scene.data
-    max_ticks = int(np.ceil(cfg.settle_time / (cfg.control_substeps * m.opt.timestep)))
+    chunk = cfg.settle_substeps
+    max_checks = int(np.ceil(cfg.settle_time / (chunk * m.opt.timestep)))
     still = 0
-    for tick in range(max_ticks):
-        mujoco.mj_step(m, d, cfg.control_substeps)
+    for check in range(max_checks):
+        mujoco.mj_step(m, d, chunk)
         still = still + 1 if scene.object_speed() < cfg.settle_speed else 0
         if still >= 2:
-            return (tick + 1) * cfg.control_substeps
-    return max_ticks * cfg.control_substeps
+            return (check + 1) * chunk
+    return max_checks * chunk

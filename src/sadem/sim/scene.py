@@ -317,6 +317,10 @@ class Scene:
         self._is_gripper[self.gripper_geoms] = True
         self.nominal_mass = float(m.body_mass[self.object_body])
         self.nominal_inertia = m.body_inertia[self.object_body].copy()
+        # Beyond this fingertip-to-centre distance the gripper cannot touch the object.
+        self.reach = (
+            float(np.linalg.norm(obj.hull_vertices, axis=1).max()) + cfg.finger_radius + 0.01
+        )
         self.panels: tuple[Panel, ...] = ()
 
     def set_layout(self, panels: tuple[Panel, ...]) -> None:
@@ -378,7 +382,8 @@ class Scene:
         the gripper applies to the object ``(K, 3)``, world frame."""
         m, d = self.model, self.data
         n = d.ncon
-        if n == 0:
+        gap = d.qpos[self.gripper_qpos] - d.xipos[self.object_body]
+        if n == 0 or gap @ gap > self.reach * self.reach:
             return _NO_CONTACTS
         contacts = d.contact
         geom = contacts.geom[:n]
