@@ -28,6 +28,7 @@ from sadem.reward.success_map import (
     load_map_directory,
     synthetic_success_probability,
 )
+from sadem.sim.cache import SceneCache
 from sadem.sim.envs import LAYOUTS, STIFFNESS_MODES, WORLD_BOUND, Randomization
 from sadem.sim.geometry import mat_to_quat, upright_rotation, yaw_of
 from sadem.sim.grasp import GripperSpec
@@ -36,8 +37,6 @@ from sadem.sim.objects import ObjectSpec, resolve_objects
 from sadem.sim.pointcloud import (
     PLANE,
     MeshSurfaceSource,
-    SurfaceSamples,
-    sample_surface,
     visible_mask,
 )
 from sadem.sim.poses import rest_height, stable_poses
@@ -284,8 +283,7 @@ class DecideEnv(gym.Env):
             high=np.array([self.n_plane_points - 1, two_pi, two_pi, two_pi, 1.0], dtype=np.float32),
             dtype=np.float32,
         )
-        self._scenes: dict[tuple[str, float], Scene] = {}
-        self._samples: dict[str, SurfaceSamples] = {}
+        self._cache = SceneCache(self.objects, self.scene_cfg)
         self._scene: Scene | None = None
         self._done = True
 
@@ -299,9 +297,9 @@ class DecideEnv(gym.Env):
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}; use object, stiffness, k_s")
 
-        obj = self._pick_object(options.get("object"), rng)
+        obj = self._cache.pick(options.get("object"), rng)
         scale = float(rng.choice(self.randomization.size_scales))
-        scene = self._get_scene(obj, scale)
+        scene = self._cache.scene(obj, scale)
         self._scene, self._obj = scene, scene.obj
         stiffness = options.get("stiffness") or _draw(self.stiffness_mode, ("rigid", "soft"), rng)
         _check_choice("stiffness", stiffness, ("rigid", "soft"))
@@ -330,7 +328,7 @@ class DecideEnv(gym.Env):
         settle(scene)
 
         # Stiffness exploration on the cloud observed from the reset pose.
-        samples = self._surface(obj)
+        samples = self._cache.surface(obj)
         pose = self._current_pose()
         points = samples.points * scale @ pose.rot.T + pose.pos
         normals = samples.normals @ pose.rot.T
@@ -431,28 +429,6 @@ class DecideEnv(gym.Env):
             "initial_quat": self.initial.quat.copy(),
             "map_origin": self.map_origin,
         }
-
-    def _pick_object(self, name: str | None, rng: np.random.Generator) -> ObjectSpec:
-        if name is None:
-            return self.objects[int(rng.integers(len(self.objects)))]
-        for obj in self.objects:
-            if obj.name == name:
-                return obj
-        raise ValueError(
-            f"object {name!r} is not in this env's set {[o.name for o in self.objects]}"
-        )
-
-    def _get_scene(self, obj: ObjectSpec, scale: float) -> Scene:
-        key = (obj.fingerprint(), scale)
-        if key not in self._scenes:
-            self._scenes[key] = Scene(obj.scaled(scale), self.scene_cfg)
-        return self._scenes[key]
-
-    def _surface(self, obj: ObjectSpec) -> SurfaceSamples:
-        key = obj.fingerprint()
-        if key not in self._samples:
-            self._samples[key] = sample_surface(obj)
-        return self._samples[key]
 
     def _current_pose(self) -> Pose:
         pos, quat = self._scene.object_pose()

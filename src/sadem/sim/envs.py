@@ -9,8 +9,9 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from sadem.sim.cache import SceneCache
 from sadem.sim.objects import ObjectSpec, resolve_objects
-from sadem.sim.pointcloud import MeshSurfaceSource, PointCloudSource, SurfaceSamples, sample_surface
+from sadem.sim.pointcloud import MeshSurfaceSource, PointCloudSource, SurfaceSamples
 from sadem.sim.poses import stable_poses
 from sadem.sim.primitives import PrimitiveConfig, PrimitiveResult, execute, settle
 from sadem.sim.scene import LayoutConfig, Scene, SceneConfig, sample_layout
@@ -166,8 +167,7 @@ class ManipulateEnv(gym.Env):
             dtype=np.float32,
         )
 
-        self._scenes: dict[tuple[str, float], Scene] = {}
-        self._samples: dict[str, SurfaceSamples] = {}
+        self._cache = SceneCache(self.objects, self.scene_cfg)
         self._renderer: mujoco.Renderer | None = None
         self._renderer_scene: Scene | None = None
         self._scene: Scene | None = None
@@ -182,12 +182,12 @@ class ManipulateEnv(gym.Env):
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}")
 
-        obj = self._pick_object(options.get("object"), rng)
+        obj = self._cache.pick(options.get("object"), rng)
         scale = float(rng.choice(self.randomization.size_scales))
-        scene = self._get_scene(obj, scale)
+        scene = self._cache.scene(obj, scale)
         self._scene, self._obj_scaled = scene, scene.obj
-        self._points_local = self._surface(obj).points * scale
-        self._normals_local = self._surface(obj).normals
+        self._points_local = self._cache.surface(obj).points * scale
+        self._normals_local = self._cache.surface(obj).normals
         self._distance_points = self._points_local[:N_DISTANCE_POINTS]
 
         stiffness = options.get("stiffness") or self._draw(
@@ -295,31 +295,9 @@ class ManipulateEnv(gym.Env):
 
     # -- internals -------------------------------------------------------------------
 
-    def _pick_object(self, name: str | None, rng: np.random.Generator) -> ObjectSpec:
-        if name is None:
-            return self.objects[int(rng.integers(len(self.objects)))]
-        for obj in self.objects:
-            if obj.name == name:
-                return obj
-        raise ValueError(
-            f"object {name!r} is not in this env's set {[o.name for o in self.objects]}"
-        )
-
     @staticmethod
     def _draw(mode: str, choices: tuple[str, ...], rng: np.random.Generator) -> str:
         return choices[int(rng.integers(len(choices)))] if mode == "mixed" else mode
-
-    def _get_scene(self, obj: ObjectSpec, scale: float) -> Scene:
-        key = (obj.fingerprint(), scale)
-        if key not in self._scenes:
-            self._scenes[key] = Scene(obj.scaled(scale), self.scene_cfg)
-        return self._scenes[key]
-
-    def _surface(self, obj: ObjectSpec) -> SurfaceSamples:
-        key = obj.fingerprint()
-        if key not in self._samples:
-            self._samples[key] = sample_surface(obj)
-        return self._samples[key]
 
     def _current_pose(self) -> Pose:
         pos, quat = self._scene.object_pose()
