@@ -28,12 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = subparsers.add_parser("bench", help="print speed figures")
     bench_sub = bench.add_subparsers(dest="bench_target", required=True)
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name != name:
-                raise
-            continue
+        module = importlib.import_module(name)
         module.add_commands(subparsers)
         if hasattr(module, "add_bench_commands"):
             module.add_bench_commands(bench_sub)
@@ -45,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, KeyError) as exc:
+    except (ValueError, FileNotFoundError) as exc:
         print(f"sadem: error: {exc}", file=sys.stderr)
         return 2
 
