@@ -188,13 +188,60 @@ class Geometry(NamedTuple):
     ``xyz[l]``: positions of level ``l`` (level 0 = input, ``(B, N, 3)``; level ``l`` =
     ``(B, S_l, 3)``); ``centres[l]``: indices ``(B, S_{l+1})`` of level ``l+1`` in level
     ``l``; ``groups[l]``: neighbour indices ``(B, S_{l+1}, k)`` into level ``l``;
-    ``interp[l]``: 3-NN indices and weights ``(B, S_l, 3)`` from level ``l+1`` to ``l``.
+    ``interp[l]``: 3-NN indices and weights ``(B, S_l, 3)`` from level ``l+1`` to ``l``;
+    ``dense[l]``: the same weights as a dense ``(B, S_l, S_{l+1})`` matrix, so that
+    interpolating is one batched matrix product (and its backward another), not a gather,
+    a weighted sum and a scatter.
     """
 
     xyz: list[torch.Tensor]
     centres: list[torch.Tensor]
     groups: list[torch.Tensor]
     interp: list[tuple[torch.Tensor, torch.Tensor]]
+    dense: list[torch.Tensor]
+
+
+def dense_interpolation(idx: torch.Tensor, w: torch.Tensor, n_coarse: int) -> torch.Tensor:
+    """Weights ``(B, M, k)`` at indices ``idx (B, M, k)`` as a ``(B, M, n_coarse)`` matrix."""
+    out = w.new_zeros(*idx.shape[:2], n_coarse)
+    return out.scatter_add_(2, idx, w)
+
+
+class _MaxPool(torch.autograd.Function):
+    """Max over one dimension: ``amax`` forward, mask backward.
+
+    ``Tensor.max(dim)`` also returns indices and takes a slow strided path on CPU (about
+    15x ``amax`` on the SA level's ``(B, S, k, C)`` tensors); ``amax``'s own backward
+    divides by the number of ties, which costs two more full passes. Ties get the full
+    gradient each here, a valid subgradient scaled by the tie count; ties between
+    positive ReLU outputs only come from padded (repeated) neighbours.
+    """
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx: torch.autograd.function.FunctionCtx, h: torch.Tensor, dim: int
+    ) -> torch.Tensor:
+        y = h.amax(dim)
+        ctx.save_for_backward(h, y)
+        ctx.dim = dim  # type: ignore[attr-defined]
+        return y
+
+    @staticmethod
+    def backward(  # type: ignore[override]
+        ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor
+    ) -> tuple[torch.Tensor, None]:
+        h, y = ctx.saved_tensors  # type: ignore[attr-defined]
+        dim = ctx.dim  # type: ignore[attr-defined]
+        # where() writes the result in one pass; a bool-mask product would first copy the
+        # mask to floats.
+        return torch.where(h == y.unsqueeze(dim), grad.unsqueeze(dim), 0.0), None
+
+
+def max_pool(h: torch.Tensor, dim: int) -> torch.Tensor:
+    """``h.max(dim).values``, fast on CPU (see :class:`_MaxPool`)."""
+    if torch.is_grad_enabled() and h.requires_grad:
+        return _MaxPool.apply(h, dim)
+    return h.amax(dim)
 
 
 def _mlp(widths: list[int]) -> nn.Sequential:
@@ -228,7 +275,7 @@ class SetAbstraction(nn.Module):
             batched_gather(per_point + pos_term, groups)
             - batched_gather(pos_term, centres)[:, :, None]
         )
-        return self.rest(h.relu_()).max(dim=2).values
+        return max_pool(self.rest(h.relu_()), 2)
 
 
 class GlobalAbstraction(nn.Module):
@@ -240,33 +287,41 @@ class GlobalAbstraction(nn.Module):
 
     def forward(self, feats: torch.Tensor, xyz: torch.Tensor) -> torch.Tensor:
         """``(B, S, C)``, ``(B, S, 3)`` -> ``(B, 1, widths[-1])``."""
-        return self.mlp(torch.cat([feats, xyz], dim=-1)).max(dim=1, keepdim=True).values
+        return max_pool(self.mlp(torch.cat([feats, xyz], dim=-1)), 1).unsqueeze(1)
 
 
 class FeaturePropagation(nn.Module):
-    """Interpolated coarse features concatenated with the skip features, then an MLP."""
+    """Interpolated coarse features concatenated with the skip features, then an MLP.
+
+    The first linear layer is split as ``W [up, skip] = W_c interp(coarse) + W_s skip``
+    and ``W_c`` is applied before interpolating (interpolation weights sum to 1, so the
+    two commute): the product runs on the coarse points, and the concatenated
+    ``(B, M, C + C_s)`` tensor (a broadcast copy for the global level) is never built.
+    """
 
     def __init__(self, coarse_dim: int, skip_dim: int, widths: tuple[int, ...]) -> None:
         super().__init__()
-        self.mlp = _mlp([coarse_dim + skip_dim, *widths])
+        self.coarse_dim = coarse_dim
+        self.first = nn.Linear(coarse_dim + skip_dim, widths[0])
+        self.rest = _mlp(list(widths))
 
     def forward(
         self,
         coarse: torch.Tensor,
         skip: torch.Tensor,
-        interp: tuple[torch.Tensor, torch.Tensor] | None,
+        interp: torch.Tensor | None,
     ) -> torch.Tensor:
         """``coarse (B, S, C)``, ``skip (B, M, C_s)`` -> ``(B, M, widths[-1])``.
 
-        ``interp``: 3-NN indices and weights ``(B, M, 3)``; ``None`` broadcasts a single
-        coarse feature (the global level).
+        ``interp``: dense interpolation weights ``(B, M, S)``; ``None`` broadcasts a
+        single coarse feature (the global level).
         """
-        if interp is None:
-            up = coarse.expand(-1, skip.shape[1], -1)
-        else:
-            idx, w = interp
-            up = (batched_gather(coarse, idx) * w.unsqueeze(-1)).sum(dim=2)
-        return self.mlp(torch.cat([up, skip], dim=-1))
+        c = self.coarse_dim
+        up = coarse @ self.first.weight[:, :c].T
+        if interp is not None:
+            up = torch.bmm(interp, up)
+        h = nn.functional.linear(skip, self.first.weight[:, c:], self.first.bias) + up
+        return self.rest(h.relu_())
 
 
 Query = slice | torch.Tensor | None
@@ -334,10 +389,11 @@ class PointNet2(nn.Module):
             targets = range(top - 1, -1, -1)
         for fp, level in zip(self.fp, targets, strict=True):
             # interp[l] maps level l+1 to level l; the global feature is broadcast instead.
-            interp = None if level == top else g.interp[level]
+            interp = None if level == top else g.dense[level]
             skip = levels[level]
             if level == 0 and query is not None:
-                skip, interp = _select(skip, query), _select_interp(interp, query)
+                skip = _select(skip, query)
+                interp = None if interp is None else _select(interp, query)
             coarse = fp(coarse, skip, interp)
         return coarse
 
@@ -354,12 +410,14 @@ def _select(x: torch.Tensor, query: slice | torch.Tensor) -> torch.Tensor:
     return out.view(b, query.shape[1], *x.shape[2:])
 
 
-def _select_interp(
-    interp: tuple[torch.Tensor, torch.Tensor] | None, query: slice | torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor] | None:
-    if interp is None:
-        return None
-    return _select(interp[0], query), _select(interp[1], query)
+def _dense_levels(
+    interp: list[tuple[torch.Tensor, torch.Tensor]], levels: list[torch.Tensor]
+) -> list[torch.Tensor]:
+    """Dense interpolation matrices from level ``l+1`` (``levels[l+1]``) to level ``l``."""
+    return [
+        dense_interpolation(i, w, coarse.shape[1])
+        for (i, w), coarse in zip(interp, levels[1:], strict=True)
+    ]
 
 
 def plan_geometry(xyz: torch.Tensor, config: PointNet2Config) -> Geometry:
@@ -375,7 +433,8 @@ def plan_geometry(xyz: torch.Tensor, config: PointNet2Config) -> Geometry:
             groups.append(group_knn_in_radius(c_xyz, pts, level.radius, level.k))
             interp.append(three_nn_weights(pts, c_xyz))
             levels.append(c_xyz)
-    return Geometry(xyz=levels, centres=centres, groups=groups, interp=interp)
+        dense = _dense_levels(interp, levels)
+    return Geometry(xyz=levels, centres=centres, groups=groups, interp=interp, dense=dense)
 
 
 def geometry_indices(geometry: Geometry) -> dict[str, torch.Tensor]:
@@ -423,4 +482,5 @@ def geometry_from_indices(xyz: torch.Tensor, indices: dict[str, torch.Tensor]) -
             interp.append((idx, w / w.sum(-1, keepdim=True)))
             levels.append(coarse)
             level += 1
-    return Geometry(xyz=levels, centres=centres, groups=groups, interp=interp)
+        dense = _dense_levels(interp, levels)
+    return Geometry(xyz=levels, centres=centres, groups=groups, interp=interp, dense=dense)
