@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "sadem.sim.commands",
     "sadem.agents.commands",
     "sadem.reward.commands",
+    "sadem.evaluate.commands",
 )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -168,6 +169,8 @@ class ManipulateEnv(gym.Env):
         )
 
         self._cache = SceneCache(self.objects, self.scene_cfg)
+        self.on_tick: Callable[[], None] | None = None
+        """Called after every control tick of a step's motion (e.g. to film it)."""
         self._renderer: mujoco.Renderer | None = None
         self._renderer_scene: Scene | None = None
         self._scene: Scene | None = None
@@ -234,6 +237,7 @@ class ManipulateEnv(gym.Env):
         elif not isinstance(target, Pose):
             target = target_from_grid(self._obj_scaled, *_xy_yaw(target))
         self.target = target
+        scene.show_target(target.pos, target.quat)
         self.initial = self._current_pose()
         self._env_points, self._env_labels = self.source.env_cloud(panels, rng)
         self._steps = 0
@@ -256,6 +260,7 @@ class ManipulateEnv(gym.Env):
             self.k_s,
             self.primitive,
             first_step=self._steps == 0,
+            on_tick=self.on_tick,
         )
         self._steps += 1
         current = self._current_pose()

@@ -22,6 +22,7 @@ contact forces every ``stiffness_substeps`` (20 ms).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -77,8 +78,10 @@ def execute(
     k_s: float,
     cfg: PrimitiveConfig = PrimitiveConfig(),
     first_step: bool = True,
+    on_tick: Callable[[], None] | None = None,
 ) -> PrimitiveResult:
-    """Run the primitive in ``scene`` (see module docstring). ``direction`` is unit."""
+    """Run the primitive in ``scene`` (see module docstring). ``direction`` is unit.
+    ``on_tick`` is called after every control tick of the motion (e.g. to film it)."""
     m, d = scene.model, scene.data
     radius = scene.cfg.finger_radius
     floor = radius + cfg.min_finger_height
@@ -119,6 +122,8 @@ def execute(
                 _apply_stiffness(scene, k_s)
             mujoco.mj_step(m, d, chunk)
         substeps += chunk * chunks_per_tick
+        if on_tick is not None:
+            on_tick()
     d.xfrc_applied[scene.object_body] = 0.0
 
     if not cfg.adhesive:

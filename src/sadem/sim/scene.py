@@ -48,7 +48,8 @@ class SceneConfig:
     gripper_mass: float = 0.2
     # Soft weld: time constant 0.02 s at 0.2 kg is about 500 N/m of servo stiffness.
     weld_solref: tuple[float, float] = (0.02, 1.0)
-    reset_position: tuple[float, float, float] = (0.0, -0.45, 0.35)
+    # Behind the far panel and above the overview camera's view: it obstructs nothing.
+    reset_position: tuple[float, float, float] = (0.0, 0.5, 0.5)
 
 
 @dataclass(frozen=True)
@@ -243,7 +244,16 @@ def build_spec(obj: ObjectSpec, cfg: SceneConfig = SceneConfig()) -> mujoco.MjSp
     body.iquat = list(axes)
     body.inertia = list(moments * obj.mass)
     for k, part in enumerate(obj.parts):
-        common = dict(
+        mesh = None
+        if part.kind == "mesh":
+            mesh = f"object_mesh_{k}"
+            spec.add_mesh(
+                name=mesh, uservert=np.asarray(part.vertices, dtype=np.float64).ravel().tolist()
+            )
+        _add_part(
+            body,
+            part,
+            mesh,
             name=f"object_{k}",
             rgba=[0.9, 0.55, 0.2, 1],
             friction=[0.5, 0.003, 0.0005],
@@ -251,31 +261,35 @@ def build_spec(obj: ObjectSpec, cfg: SceneConfig = SceneConfig()) -> mujoco.MjSp
             mass=0.0,
             density=0.0,
         )
-        if part.kind == "box":
-            body.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_BOX, size=list(part.size), pos=list(part.pos), **common
-            )
-        elif part.kind == "cylinder":
-            body.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                size=[*part.size, 0],
-                pos=list(part.pos),
-                **common,
-            )
-        elif part.kind == "capsule":
-            body.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                size=[*part.size, 0],
-                pos=list(part.pos),
-                **common,
-            )
-        else:
-            spec.add_mesh(
-                name=f"object_mesh_{k}",
-                uservert=np.asarray(part.vertices, dtype=np.float64).ravel().tolist(),
-            )
-            body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_mesh_{k}", **common)
+    # A see-through copy of the object that shows the target pose in renders only.
+    ghost = world.add_body(name="target_ghost", mocap=True, pos=[0, 0, -1])
+    for k, part in enumerate(obj.parts):
+        mesh = f"object_mesh_{k}" if part.kind == "mesh" else None
+        _add_part(
+            ghost,
+            part,
+            mesh,
+            rgba=[0.2, 0.45, 0.95, 0.3],
+            contype=0,
+            conaffinity=0,
+            mass=0.0,
+            density=0.0,
+        )
     return spec
+
+
+def _add_part(body, part, mesh: str | None, **attrs) -> None:
+    """Add one convex part as a geom of ``body`` (a primitive, or the mesh ``mesh``)."""
+    if part.kind == "mesh":
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh, **attrs)
+        return
+    kinds = {
+        "box": (mujoco.mjtGeom.mjGEOM_BOX, list(part.size)),
+        "cylinder": (mujoco.mjtGeom.mjGEOM_CYLINDER, [*part.size, 0]),
+        "capsule": (mujoco.mjtGeom.mjGEOM_CAPSULE, [*part.size, 0]),
+    }
+    geom_type, size = kinds[part.kind]
+    body.add_geom(type=geom_type, size=size, pos=list(part.pos), **attrs)
 
 
 class Scene:
@@ -299,6 +313,9 @@ class Scene:
         self.gripper_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper")
         self.mocap_id = m.body_mocapid[
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper_target")
+        ]
+        self.ghost_id = m.body_mocapid[
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "target_ghost")
         ]
         joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
         self.object_qpos = slice(m.jnt_qposadr[joint], m.jnt_qposadr[joint] + 7)
@@ -365,6 +382,12 @@ class Scene:
         d = self.data
         d.qpos[self.object_qpos] = np.r_[pos, quat]
         d.qvel[self.object_qvel] = 0.0
+
+    def show_target(self, pos: np.ndarray, quat: np.ndarray) -> None:
+        """Put the see-through target copy (rendering only) at a pose."""
+        self.data.mocap_pos[self.ghost_id] = pos
+        self.data.mocap_quat[self.ghost_id] = quat
+        mujoco.mj_kinematics(self.model, self.data)
 
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """World position ``(3,)`` and quaternion ``(4,)`` (w, x, y, z) of the object."""

@@ -1,0 +1,1 @@
+"""sadem.evaluate: learning curves, demos and reports."""

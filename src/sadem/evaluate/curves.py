@@ -1,0 +1,98 @@
+"""Learning curves (paper Fig. 7): success rate against env steps, from training logs.
+
+A training run (``sadem train low``) appends one JSON line per periodic evaluation to
+``RUN_DIR/evals.jsonl``: ``{"steps": ..., "success_rate": ..., "success_rate_rigid":
+..., "success_rate_soft": ..., ...}``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+EVALS_FILE = "evals.jsonl"
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One run's evaluations: ``steps`` ``(K,)`` and success rates ``(K,)`` (NaN where a
+    stiffness had no episode)."""
+
+    name: str
+    steps: np.ndarray
+    success: np.ndarray
+    success_rigid: np.ndarray
+    success_soft: np.ndarray
+
+
+def load_curve(run_dir: str | Path) -> Curve:
+    """Read ``run_dir/evals.jsonl``; a clear error when it is missing, empty or malformed."""
+    run_dir = Path(run_dir)
+    path = run_dir / EVALS_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"no {EVALS_FILE} in {run_dir} (is it a training run directory?)")
+    rows = []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+            rows.append(
+                (
+                    int(row["steps"]),
+                    row.get("success_rate"),
+                    row.get("success_rate_rigid"),
+                    row.get("success_rate_soft"),
+                )
+            )
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}:{number} is not an evaluation record: {exc}") from exc
+    if not rows:
+        raise ValueError(f"{path} has no evaluations yet")
+    rows.sort(key=lambda r: r[0])
+
+    def column(k: int) -> np.ndarray:
+        return np.array([np.nan if r[k] is None else float(r[k]) for r in rows])
+
+    return Curve(run_dir.name, column(0), column(1), column(2), column(3))
+
+
+def plot_curves(run_dirs: list[str | Path], path: str | Path, by_stiffness: bool = True) -> Path:
+    """Draw success rate against env steps for each run (Fig. 7 style) into a PNG."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    curves = [load_curve(d) for d in run_dirs]
+    fig = Figure(figsize=(7.0, 4.2), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    for curve in curves:
+        (line,) = ax.plot(curve.steps, curve.success, marker="o", ms=3, label=f"{curve.name}")
+        if by_stiffness:
+            for values, style, tag in (
+                (curve.success_rigid, "--", "rigid"),
+                (curve.success_soft, ":", "soft"),
+            ):
+                if np.isfinite(values).any():
+                    ax.plot(
+                        curve.steps,
+                        values,
+                        style,
+                        color=line.get_color(),
+                        label=f"{curve.name} ({tag})",
+                    )
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("success rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    fig.savefig(tmp)
+    tmp.replace(path)
+    return path

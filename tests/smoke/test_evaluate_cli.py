@@ -1,0 +1,59 @@
+"""``sadem demo`` and ``sadem plot curves`` end to end."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sadem.cli import main
+from sadem.evaluate.curves import load_curve
+from sadem.evaluate.demo import critic_map_png
+
+
+def write_run(run_dir, rows):
+    run_dir.mkdir()
+    (run_dir / "evals.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+
+def test_plot_curves_from_evaluation_logs(tmp_path, capsys):
+    write_run(
+        tmp_path / "run_a",
+        [
+            {"steps": 2000, "success_rate": 0.2, "success_rate_rigid": 0.3, "success_rate_soft": 0},
+            {"steps": 1000, "success_rate": 0, "success_rate_rigid": None, "success_rate_soft": 0},
+        ],
+    )
+    curve = load_curve(tmp_path / "run_a")
+    np.testing.assert_array_equal(curve.steps, [1000, 2000])  # sorted by steps
+    assert np.isnan(curve.success_rigid[0])
+    out = tmp_path / "curves.png"
+    assert main(["plot", "curves", str(tmp_path / "run_a"), "--out", str(out)]) == 0
+    assert out.stat().st_size > 1000 and out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_plot_curves_bad_runs_are_clean_errors(tmp_path, capsys):
+    assert main(["plot", "curves", str(tmp_path / "nothing")]) == 2
+    assert "evals.jsonl" in capsys.readouterr().err
+    write_run(tmp_path / "broken", [])
+    (tmp_path / "broken" / "evals.jsonl").write_text("{not json\n")
+    assert main(["plot", "curves", str(tmp_path / "broken")]) == 2
+    assert "evals.jsonl:1" in capsys.readouterr().err
+
+
+def test_demo_with_the_scripted_strategies(tmp_path, capsys):
+    assert main(["demo", "--scripted", "--episodes", "2", "--out", str(tmp_path / "demo")]) == 0
+    out = capsys.readouterr().out
+    assert "rigid" in out and "soft" in out and "success" in out
+    gifs = sorted((tmp_path / "demo").glob("episode_*.gif"))
+    if "no video" not in out:
+        assert len(gifs) == 2 and all(g.stat().st_size > 1000 for g in gifs)
+
+
+def test_critic_map_marks_the_chosen_point(tmp_path):
+    rng = np.random.default_rng(0)
+    obs = {"object_points": rng.normal(size=(64, 3)) * 0.03, "goal_flow": np.full((64, 3), 0.01)}
+    action = np.array([3.0, 1.0, 0.0, 0.0])
+    path = critic_map_png(obs, rng.normal(size=64), action, tmp_path / "q.png")
+    assert path.read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(ValueError, match="one value per object point"):
+        critic_map_png(obs, np.zeros(10), np.array([3.0, 1.0, 0.0, 0.0]), tmp_path / "bad.png")
