@@ -2,14 +2,15 @@
 the public action (contact point index + direction).
 
 They are the physics check's yardstick (``sadem check-physics``) and a baseline: if
-they cannot poke a rigid box up, or flip a soft one against a panel, the simulation
-is wrong, not the learner.
+they cannot poke a rigid box up, or flip it against a panel, the simulation is wrong,
+not the learner.
 
 * :func:`poke_policy`: tip the object up where it lies by pushing high on the face
   that must end on top (the pushed face rolls up), then place it with planar pushes.
-* :func:`flip_policy`: push the object to one object height off the panel next to the
-  target, then tip it over toward the panel, which catches it standing (the face away
-  from the panel ends on top), then place it with planar pushes.
+* :func:`flip_policy`: turn the lying object square to the panel next to the target,
+  slide it to one object height off the panel, then tip it over toward the panel, which
+  catches it standing (the face away from the panel ends on top), then place it with
+  planar pushes.
 
 The object's pose relative to its target comes from the goal flow (Kabsch fit of the
 current points onto current + flow), its z axis from that rotation (the target has z
@@ -21,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,22 +34,32 @@ Policy = Callable[[dict], np.ndarray]
 STROKE = 0.06  # three 2 cm strides
 
 
-def _pose_error(obs: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Current z axis (world), the object's centre estimate and its planar shift to the target."""
+class PoseError(NamedTuple):
+    """The object relative to its target, from the observation alone.
+
+    ``z_axis`` (3,): the object's z axis in the world (the target has it up);
+    ``centre`` (3,): the centre of the visible points' bounding box;
+    ``shift`` (3,): where that centre must go; ``yaw``: the turn about world z left.
+    """
+
+    z_axis: np.ndarray
+    centre: np.ndarray
+    shift: np.ndarray
+    yaw: float
+
+
+def _pose_error(obs: dict) -> PoseError:
     points = obs["object_points"].astype(np.float64)
     goal = points + obs["goal_flow"].astype(np.float64)
     rot, trans = kabsch(points, goal)
-    z_axis = rot.T @ np.array([0.0, 0.0, 1.0])
     lo, hi = points.min(axis=0), points.max(axis=0)
     centre = (lo + hi) / 2
-    shift = (rot @ centre + trans) - centre
-    return z_axis, centre, shift
-
-
-def _yaw_error(obs: dict) -> float:
-    points = obs["object_points"].astype(np.float64)
-    rot, _ = kabsch(points, points + obs["goal_flow"].astype(np.float64))
-    return float(np.arctan2(rot[1, 0], rot[0, 0]))
+    return PoseError(
+        z_axis=rot.T @ np.array([0.0, 0.0, 1.0]),
+        centre=centre,
+        shift=(rot @ centre + trans) - centre,
+        yaw=float(np.arctan2(rot[1, 0], rot[0, 0])),
+    )
 
 
 def _action(index: int, direction: np.ndarray) -> np.ndarray:
@@ -140,8 +152,7 @@ def slide_push(obs: dict, shift: np.ndarray, centre: np.ndarray) -> np.ndarray:
 def planar_push(obs: dict, yaw_tol: float = np.deg2rad(8.0)) -> np.ndarray:
     """Slide an upright object toward its target: turn it when the yaw error dominates,
     otherwise push through its centre, low on its side."""
-    _, centre, shift = _pose_error(obs)
-    yaw = _yaw_error(obs)
+    _, centre, shift, yaw = _pose_error(obs)
     radius = float(np.linalg.norm(obs["object_points"][:, :2] - centre[:2], axis=1).max())
     if abs(yaw) > yaw_tol and abs(yaw) * radius > np.linalg.norm(shift[:2]):
         action = turn_push(obs, yaw, centre)
@@ -156,7 +167,7 @@ POKE_ELEVATION = np.deg2rad(20.0)
 def poke_policy(obs: dict) -> np.ndarray:
     """Tip the object up (push high on the face its z axis points out of, forward and
     upward so that the finger follows the face as it rises), then place it."""
-    z_axis, centre, _ = _pose_error(obs)
+    z_axis, centre, _, _ = _pose_error(obs)
     if z_axis[2] > np.cos(np.deg2rad(25.0)):
         return planar_push(obs)
     points = obs["object_points"].astype(np.float64)
@@ -193,7 +204,7 @@ def flip_policy(obs: dict) -> np.ndarray:
     """Turn the lying object until the face that must end on top faces away from the
     panel by its target, bring it one height off the panel, then tip it over toward the
     panel, which catches it standing; then place it."""
-    z_axis, centre, shift = _pose_error(obs)
+    z_axis, centre, shift, _ = _pose_error(obs)
     if z_axis[2] > np.cos(np.deg2rad(25.0)):
         return planar_push(obs)
     points = obs["object_points"].astype(np.float64)
