@@ -104,7 +104,7 @@ def test_critic_target_is_eq4():
         params = policy.actor_target(nxt)
         q1, q2 = policy.critic_target(nxt, params)
         q_min = torch.minimum(q1, q2)
-        w = torch.softmax(0.1 * q_min, dim=-1)
+        w = torch.softmax(policy.softmax_lambda * q_min, dim=-1)
         y = batch.rewards[:, 0] + 0.99 * (1 - batch.dones[:, 0]) * (w * q_min).sum(-1)
         idx = batch.actions[:, 0].long()
         taken = policy.critic(obs, batch.actions[:, None, 1:], index=idx[:, None])[:, :, 0]
@@ -121,7 +121,7 @@ def test_actor_loss_is_softmax_weighted():
     obs = policy.scene(batch.observations, batch.geometry)
     with torch.no_grad():
         params, q = policy.point_scores(obs)
-        manual = -(torch.softmax(0.1 * q, -1) * q).sum(-1).mean()
+        manual = -(torch.softmax(policy.softmax_lambda * q, -1) * q).sum(-1).mean()
         torch.testing.assert_close(model.actor_loss(obs), manual)
     policy.zero_grad(set_to_none=True)
     model.actor_loss(obs).backward()

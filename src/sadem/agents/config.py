@@ -5,7 +5,12 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
-from sadem.agents.hybrid import LOW_LEVEL_SPEC, ObservationSpec
+from sadem.agents.hybrid import (
+    LAMBDA_INVERSE_TEMPERATURE,
+    LAMBDA_TABLE1_LITERAL,
+    LOW_LEVEL_SPEC,
+    ObservationSpec,
+)
 from sadem.nets.pointnet2 import CPU, PAPER, PointNet2Config
 
 
@@ -15,6 +20,16 @@ class AgentConfig:
 
     ``n_object_points`` / ``n_env_points`` are the cloud sizes the preset asks of the
     environment (the networks read the actual sizes from the observation space).
+
+    ``softmax_lambda``: lambda of the point selection softmax(lambda q). The default is
+    :data:`~sadem.agents.hybrid.LAMBDA_INVERSE_TEMPERATURE` (10, Table 1's "temperature
+    0.1" read as a temperature, q / 0.1, as HACman's code does), not the issue's literal
+    lambda = 0.1 (:data:`~sadem.agents.hybrid.LAMBDA_TABLE1_LITERAL`, still available by
+    name: ``get_preset(name, softmax_lambda="table1-literal")``): with per-step rewards of
+    order 0.1-1, lambda = 0.1 makes the selection, the bootstrap of Eq. 4 and the actor
+    weights of Eq. 3 nearly uniform over the points, and on the synthetic task it learned
+    less than half as much in the same budget (27 % against 66 % of the optimal return
+    after 1000 steps; ``benchmarks/RESULTS_train.md``).
     """
 
     name: str
@@ -33,7 +48,7 @@ class AgentConfig:
     critic_updates_per_step: float = 2.0
     actor_updates_per_step: float = 0.5
     learning_starts: int = 10_000
-    softmax_lambda: float = 0.1
+    softmax_lambda: float = LAMBDA_INVERSE_TEMPERATURE
     epsilon: float = 0.0
     exploration_noise: float = 0.1
     target_policy_noise: float = 0.2
@@ -70,10 +85,27 @@ PRESETS: dict[str, AgentConfig] = {
 }
 
 
+# Named values of ``softmax_lambda`` (see AgentConfig).
+SOFTMAX_LAMBDAS: dict[str, float] = {
+    "table1-literal": LAMBDA_TABLE1_LITERAL,
+    "inverse-temperature": LAMBDA_INVERSE_TEMPERATURE,
+}
+
+
 def get_preset(name: str, **overrides: Any) -> AgentConfig:
-    """A preset by name, with optional field overrides. Unknown names raise ValueError."""
+    """A preset by name, with optional field overrides. Unknown names raise ValueError.
+
+    ``softmax_lambda`` may be given by name (a key of :data:`SOFTMAX_LAMBDAS`).
+    """
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; expected one of {sorted(PRESETS)}")
+    lam = overrides.get("softmax_lambda")
+    if isinstance(lam, str):
+        if lam not in SOFTMAX_LAMBDAS:
+            raise ValueError(
+                f"unknown softmax_lambda {lam!r}; expected one of {sorted(SOFTMAX_LAMBDAS)}"
+            )
+        overrides["softmax_lambda"] = SOFTMAX_LAMBDAS[lam]
     return replace(PRESETS[name], **overrides) if overrides else PRESETS[name]
 
 

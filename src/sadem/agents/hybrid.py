@@ -292,6 +292,17 @@ class CriticMap(nn.Module):
         return self.head(f, params, scene.cond, n)
 
 
+# The point-selection sharpness lambda of mu(p_i | s) = softmax(lambda q) (Eq. 3-4).
+# Table 1 prints "temperature 0.1". Read literally as lambda (the issue's reading), it makes
+# the selection nearly uniform at the returns these tasks have (|q| ~ 1, differences
+# ~ 0.1-1 between points); read as a temperature, as in HACman's code (q / 0.1), it is
+# lambda = 10. On the synthetic task lambda = 10 learns more than twice as much in the
+# same budget (see benchmarks/RESULTS_train.md), so it is the default; the literal value
+# stays available by name.
+LAMBDA_TABLE1_LITERAL = 0.1
+LAMBDA_INVERSE_TEMPERATURE = 10.0
+
+
 def selection_logits(q: torch.Tensor, lam: float, mask: torch.Tensor | None) -> torch.Tensor:
     """``lam * q`` over ``(B, M)`` points, ``-inf`` where not selectable."""
     logits = lam * q

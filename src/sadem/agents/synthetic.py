@@ -16,7 +16,16 @@ effectiveness ``e`` depends on the action type (the critic's condition input):
 
 The reward is the decrease of the distance to the goal (times ``reward_scale``), so
 returns are positive and the optimal return is known
-(:meth:`PerPointPushEnv.optimal_return`). Episodes last ``horizon`` steps (truncation).
+(:meth:`PerPointPushEnv.optimal_return`). Episodes last ``horizon`` steps: a truncation,
+or with ``terminate=True`` a termination (no bootstrap past the last step).
+
+Why ``terminate`` exists: after a truncation TD3 bootstraps the value of a state that is
+still far from the goal, and with gamma = 0.99 that value is nearly the same whichever
+point was pushed (the progress not made now is made a step later): the Q gap between the
+best and the second-best point shrinks to about ``1 - gamma ** n`` (n: steps left to the
+goal) of the reward gap, a few percent, and has to be learned under the value of the
+state itself. A one-step, terminating episode (``horizon=1, terminate=True``) gives Q = r,
+so the per-point maps, the point selection and the actor are tested directly.
 """
 
 from __future__ import annotations
@@ -54,6 +63,7 @@ class PerPointPushEnv(gym.Env):
         radius: float = 0.04,
         action_type: str = "mixed",
         reward_scale: float = 1.0,
+        terminate: bool = False,
     ) -> None:
         if action_type not in ("poke", "flip", "mixed"):
             raise ValueError(f"action_type must be poke, flip or mixed, got {action_type!r}")
@@ -61,6 +71,7 @@ class PerPointPushEnv(gym.Env):
         self.horizon, self.stride, self.radius = horizon, stride, radius
         self.action_type_mode = action_type
         self.reward_scale = reward_scale
+        self.terminate = terminate
         pts = spaces.Box(-np.inf, np.inf, (n_object_points, 3), np.float32)
         self.observation_space = spaces.Dict(
             {
@@ -143,7 +154,8 @@ class PerPointPushEnv(gym.Env):
         self.t += 1
         reward = self.reward_scale * (before - self.distance)
         info = {"distance": self.distance, "is_success": self.distance < 0.03}
-        return self._obs(), reward, False, self.t >= self.horizon, info
+        end = self.t >= self.horizon
+        return self._obs(), reward, end and self.terminate, end and not self.terminate, info
 
     def oracle_action(self) -> np.ndarray:
         """The greedy best action ``(4,)``: point and direction of largest progress."""

@@ -36,6 +36,7 @@ from stable_baselines3.td3.td3 import TD3
 from torch.nn import functional as F
 
 from sadem.agents.hybrid import (
+    LAMBDA_INVERSE_TEMPERATURE,
     LOW_LEVEL_SPEC,
     ActorMap,
     CriticMap,
@@ -128,9 +129,26 @@ class HybridReplayBuffer(DictReplayBuffer):
         self.next_geometry = {k: np.zeros_like(v) for k, v in self.geometry.items()}
 
     def _indices(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        tensors = {c.points: th.as_tensor(obs[c.points]) for c in self.layout.spec.clouds}
-        geometry = plan_geometry(scene_xyz(tensors, self.layout), self.backbone)
-        return {k: v.numpy() for k, v in geometry_indices(geometry).items()}
+        """Geometry indices of a batch of observations ``(n_envs, ...)``, memoised.
+
+        A step's next observation is the following step's observation (unless an env
+        reset), and the agent plans the observation it acts on before it is stored: with
+        the two latest results kept, each observation is planned once instead of three
+        times (act, store as ``obs``, store as ``next_obs``).
+        """
+        xyz = np.concatenate([obs[c.points] for c in self.layout.spec.clouds], axis=1)
+        cache: list[tuple[np.ndarray, dict[str, np.ndarray]]] = getattr(self, "_plans", [])
+        for key, value in cache:
+            if key.shape == xyz.shape and np.array_equal(key, xyz):
+                return value
+        geometry = plan_geometry(th.as_tensor(xyz, dtype=th.float32), self.backbone)
+        value = {k: v.numpy() for k, v in geometry_indices(geometry).items()}
+        self._plans = [*cache[-1:], (xyz.copy(), value)]
+        return value
+
+    def planned(self, obs: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
+        """:meth:`_indices` as tensors on the buffer's device (for acting)."""
+        return {k: th.as_tensor(v, device=self.device) for k, v in self._indices(obs).items()}
 
     def add(  # type: ignore[override]
         self,
@@ -182,7 +200,8 @@ class HybridPolicy(BasePolicy):
     :param critic_hidden: widths of each per-point Q MLP.
     :param param_kind: ``"unit"`` (a unit vector, e.g. a push direction) or ``"tanh"``
         (each parameter in [-1, 1]).
-    :param softmax_lambda: lambda of the point-selection softmax(lambda q).
+    :param softmax_lambda: lambda of the point-selection softmax(lambda q) (see
+        :class:`~sadem.agents.config.AgentConfig` for the choice of default).
     :param condition_actor: also feed the condition keys to the actor head (the paper feeds
         them to the critic only).
     """
@@ -201,7 +220,7 @@ class HybridPolicy(BasePolicy):
         critic_hidden: tuple[int, ...] = (64, 64),
         param_kind: str = "unit",
         n_critics: int = 2,
-        softmax_lambda: float = 0.1,
+        softmax_lambda: float = LAMBDA_INVERSE_TEMPERATURE,
         condition_actor: bool = False,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
@@ -429,7 +448,9 @@ class HybridTD3(TD3):
         """
         obs, _ = self.policy.obs_to_tensor(self._last_obs)  # type: ignore[arg-type]
         with th.no_grad():
-            scene = self.policy.scene(obs)  # type: ignore[arg-type]
+            # Planned through the buffer, which then reuses the plan when it stores obs.
+            indices = self.replay_buffer.planned(self._last_obs)  # type: ignore[arg-type]
+            scene = self.policy.scene(obs, indices)  # type: ignore[arg-type]
             if self.num_timesteps < learning_starts:
                 action = self.policy.random_action(scene)
             else:
