@@ -157,3 +157,20 @@ def test_high_level_shape_reuses_the_maps():
     assert action.shape == (1, 5)
     assert int(action[0, 0]) % 2 == 0
     assert np.all(np.abs(action[0, 1:]) <= 1)
+
+
+def test_softmax_lambda_default_and_named_values():
+    from sadem.agents.config import SOFTMAX_LAMBDAS, get_preset
+
+    assert get_preset("cpu").softmax_lambda == SOFTMAX_LAMBDAS["inverse-temperature"] == 10.0
+    assert get_preset("paper", softmax_lambda="table1-literal").softmax_lambda == 0.1
+    with pytest.raises(ValueError, match="softmax_lambda"):
+        get_preset("cpu", softmax_lambda="hot")
+
+
+def test_synthetic_task_terminates_or_truncates():
+    for terminate in (False, True):
+        env = PerPointPushEnv(8, 8, horizon=1, terminate=terminate)
+        env.reset(seed=0)
+        _, _, terminated, truncated, _ = env.step(env.oracle_action())
+        assert (terminated, truncated) == (terminate, not terminate)

@@ -21,6 +21,11 @@ class AgentConfig:
     ``n_object_points`` / ``n_env_points`` are the cloud sizes the preset asks of the
     environment (the networks read the actual sizes from the observation space).
 
+    ``final_learning_rate``: when set, the learning rate decays linearly from
+    ``learning_rate`` to it over each ``learn()`` call (SB3's progress); ``None`` keeps it
+    constant (Table 1). A decay settles the per-point Q maps, whose argmax otherwise keeps
+    flipping between near-equal points late in a short run.
+
     ``softmax_lambda``: lambda of the point selection softmax(lambda q). The default is
     :data:`~sadem.agents.hybrid.LAMBDA_INVERSE_TEMPERATURE` (10, Table 1's "temperature
     0.1" read as a temperature, q / 0.1, as HACman's code does), not the issue's literal
@@ -43,6 +48,7 @@ class AgentConfig:
     condition_actor: bool = False
     batch_size: int = 64
     learning_rate: float = 1e-4
+    final_learning_rate: float | None = None
     gamma: float = 0.99
     tau: float = 0.005
     critic_updates_per_step: float = 2.0
@@ -131,12 +137,19 @@ def make_model(
     device: str = "auto",
 ) -> Any:
     """A fresh :class:`~sadem.agents.td3.HybridTD3` for ``config`` on ``env``."""
+    from stable_baselines3.common.utils import LinearSchedule
+
     from sadem.agents.td3 import HybridTD3
 
+    learning_rate = (
+        config.learning_rate
+        if config.final_learning_rate is None
+        else LinearSchedule(config.learning_rate, config.final_learning_rate, 1.0)
+    )
     model = HybridTD3(
         "HybridPolicy",
         env,
-        learning_rate=config.learning_rate,
+        learning_rate=learning_rate,
         buffer_size=config.buffer_size,
         learning_starts=config.learning_starts,
         batch_size=config.batch_size,

@@ -95,7 +95,9 @@ class HybridReplayBuffer(DictReplayBuffer):
     """SB3's dict replay buffer plus the PointNet++ indices of every observation.
 
     ``spec`` and ``backbone`` (dicts, as saved with the model) say how the scene is built
-    and sampled. Indices are stored as int16 when the scene has fewer than 32768 points.
+    and sampled. Clouds are stored as float16, indices as uint8 (scenes of <= 256 points),
+    int16 (<= 32768) or int32: about 9 kB a transition at 128 + 128 points, against
+    18.5 kB with float32 clouds and int16 indices.
     """
 
     def __init__(
@@ -121,7 +123,20 @@ class HybridReplayBuffer(DictReplayBuffer):
         )
         self.layout = scene_layout(resolve_spec(spec), observation_space)
         self.backbone = resolve_backbone(backbone)
-        dtype = np.int16 if self.layout.n_points < 2**15 else np.int32
+        # Clouds (positions, per-point features, labels) in float16: about 0.25 mm at
+        # 0.5 m and 5e-4 on a unit normal, far below what the agents resolve, for half
+        # the memory of the largest arrays (the buffer is pickled at every checkpoint).
+        # np.zeros does not touch the float32 arrays SB3 allocated, so they cost nothing.
+        cloud_keys = {
+            key
+            for c in self.layout.spec.clouds
+            for key in (c.points, *c.features, *([c.label] if c.label else []))
+        }
+        for store in (self.observations, self.next_observations):
+            for key in cloud_keys:
+                store[key] = np.zeros(store[key].shape, np.float16)
+        n = self.layout.n_points
+        dtype = np.uint8 if n <= 2**8 else np.int16 if n <= 2**15 else np.int32
         shapes = geometry_index_shapes(self.layout.n_points, self.backbone)
         self.geometry = {
             k: np.zeros((self.buffer_size, self.n_envs, *s), dtype) for k, s in shapes.items()
