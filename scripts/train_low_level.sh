@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# The training runs behind the shipped low-level checkpoints (issue 4).
+# Each run checkpoints model + replay buffer every 5000 steps; rerun the same line with
+# `--resume RUN_DIR` instead of `--out RUN_DIR` to continue where it stopped.
+#
+#   bash scripts/train_low_level.sh single   # (i) the rectangular box, mixed stiffness and action types
+#   bash scripts/train_low_level.sh cuboid   # (ii) the approximate-cuboid set
+set -euo pipefail
+set_name="${1:?usage: train_low_level.sh single|cuboid [RUNS_DIR]}"
+runs="${2:-runs}"
+case "$set_name" in
+    single) steps=500000 ;;
+    cuboid) steps=1000000 ;;
+    *) echo "unknown set '$set_name': use single or cuboid" >&2; exit 2 ;;
+esac
+run_dir="$runs/low_${set_name}"
+if [ -f "$run_dir/latest.json" ]; then
+    where=(--resume "$run_dir")
+else
+    where=(--out "$run_dir")
+fi
+exec sadem train low --preset cpu --objects "$set_name" --stiffness mixed --action-type mixed \
+    --layout fixed --total-steps "$steps" --seed 0 --n-envs 1 \
+    --checkpoint-every 5000 --eval-every 10000 --eval-episodes 50 "${where[@]}"
