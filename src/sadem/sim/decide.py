@@ -9,7 +9,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 from gymnasium import spaces
 from scipy.spatial.transform import Rotation
@@ -29,7 +28,8 @@ from sadem.reward.success_map import (
     synthetic_success_probability,
 )
 from sadem.sim.cache import SceneCache
-from sadem.sim.envs import LAYOUTS, STIFFNESS_MODES, WORLD_BOUND, Randomization
+from sadem.sim.envs import WORLD_BOUND
+from sadem.sim.episode import EpisodeSampler, Randomization
 from sadem.sim.geometry import mat_to_quat, upright_rotation, yaw_of
 from sadem.sim.grasp import GripperSpec
 from sadem.sim.grasp_prior import GraspPriorConfig, grasp_database
@@ -39,12 +39,11 @@ from sadem.sim.pointcloud import (
     MeshSurfaceSource,
     visible_mask,
 )
-from sadem.sim.poses import rest_height, stable_poses
-from sadem.sim.primitives import settle
+from sadem.sim.poses import rest_height
+from sadem.sim.primitives import PrimitiveConfig
 from sadem.sim.probing import ProbeConfig, probe
-from sadem.sim.scene import LayoutConfig, Scene, SceneConfig, sample_layout
-from sadem.sim.stiffness import RIGID_K
-from sadem.sim.task import Pose, TaskConfig, flip_target, poke_target, sample_initial
+from sadem.sim.scene import LayoutConfig, Scene, SceneConfig
+from sadem.sim.task import Pose, TaskConfig, flip_target, poke_target
 
 __all__ = ["DecideEnv", "HighLevelRewardConfig", "SHIPPED_MAPS", "decode_action", "plane_subset"]
 
@@ -187,7 +186,7 @@ class DecideEnv(gym.Env):
     Object: a stable non-graspable pose, random yaw and x, y in the bin, settled, then
     pressed T times and settled again. Panel layout ``fixed`` or ``random``. Stiffness
     rigid (inf) or soft (k_s log-uniform in [40, 160] N/m); mass, floor friction and
-    size scale randomized as in Manipulate-v0 (:class:`sadem.sim.envs.Randomization`).
+    size scale randomized as in Manipulate-v0 (:class:`sadem.sim.episode.Randomization`).
 
     ## Episode End
     Terminated after the one step (the decision); never truncated.
@@ -229,16 +228,15 @@ class DecideEnv(gym.Env):
         scene: SceneConfig | None = None,
         randomization: Randomization | None = None,
     ):
-        _check_choice("stiffness", stiffness, STIFFNESS_MODES)
-        _check_choice("layout", layout, LAYOUTS)
+        self.sampler = EpisodeSampler(
+            stiffness, layout, LayoutConfig(), randomization or Randomization()
+        )
         if n_env_points < 2 or n_grasp_points < 1:
             raise ValueError(
                 f"n_env_points must be >= 2 and n_grasp_points >= 1, got {n_env_points}, "
                 f"{n_grasp_points}"
             )
         self.objects = resolve_objects(objects)
-        self.stiffness_mode = stiffness
-        self.layout = layout
         self.probe_cfg = probe or ProbeConfig()
         self.reward_cfg = reward or HighLevelRewardConfig()
         self.gripper = gripper or GripperSpec()
@@ -246,8 +244,6 @@ class DecideEnv(gym.Env):
         self.source = source or MeshSurfaceSource(n_env_points=n_env_points)
         self.task = task or TaskConfig()
         self.scene_cfg = scene or SceneConfig()
-        self.randomization = randomization or Randomization()
-        self.layout_cfg = LayoutConfig()
         self.n_env_points = self.source.n_env_points
         self.n_wall_points = int(round(self.n_env_points * self.source.wall_fraction))
         self.n_plane_points = self.n_env_points - self.n_wall_points
@@ -297,35 +293,11 @@ class DecideEnv(gym.Env):
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}; use object, stiffness, k_s")
 
-        obj = self._cache.pick(options.get("object"), rng)
-        scale = float(rng.choice(self.randomization.size_scales))
-        scene = self._cache.scene(obj, scale)
+        episode = self.sampler.stage(self._cache, rng, options, self.task, PrimitiveConfig())
+        obj, scale, scene = episode.obj, episode.scale, episode.scene
         self._scene, self._obj = scene, scene.obj
-        stiffness = options.get("stiffness") or _draw(self.stiffness_mode, ("rigid", "soft"), rng)
-        _check_choice("stiffness", stiffness, ("rigid", "soft"))
-        self.stiffness = stiffness
-        if stiffness == "rigid":
-            self.k_s = RIGID_K
-        else:
-            k_s = options.get("k_s")
-            self.k_s = float(k_s) if k_s is not None else self.randomization.stiffness.sample(rng)
-            if not 0.0 < self.k_s < math.inf:
-                raise ValueError(f"k_s of a soft object must be finite and > 0, got {k_s!r}")
-
-        panels = sample_layout(rng, self.layout, self.scene_cfg, self.layout_cfg)
-        self.panels = panels
-        scene.set_layout(panels)
-        r = self.randomization
-        scene.set_physics(
-            mass=scene.nominal_mass * rng.uniform(*r.mass_scale),
-            floor_friction=rng.uniform(*r.floor_friction),
-        )
-        mujoco.mj_resetData(scene.model, scene.data)
-        init = sample_initial(self._obj, stable_poses(self._obj), panels, rng, self.task)
-        scene.set_object_pose(init.pos, init.quat)
-        scene.park_gripper()
-        mujoco.mj_forward(scene.model, scene.data)
-        settle(scene)
+        self.stiffness, self.k_s = episode.stiffness, episode.k_s
+        self.panels = panels = episode.panels
 
         # Stiffness exploration on the cloud observed from the reset pose.
         samples = self._cache.surface(obj)
@@ -527,12 +499,3 @@ def _nearest_map(
         return abs(math.log(key[2]) - math.log(k_s))
 
     return min(keys, key=lambda k: (gap(k), -k[2]))
-
-
-def _draw(mode: str, choices: tuple[str, ...], rng: np.random.Generator) -> str:
-    return choices[int(rng.integers(len(choices)))] if mode == "mixed" else mode
-
-
-def _check_choice(name: str, value, choices) -> None:
-    if value not in choices:
-        raise ValueError(f"unknown {name} {value!r}; use one of {list(choices)}")

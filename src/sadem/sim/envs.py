@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import gymnasium as gym
 import mujoco
@@ -11,43 +10,24 @@ import numpy as np
 from gymnasium import spaces
 
 from sadem.sim.cache import SceneCache
+from sadem.sim.episode import EpisodeSampler, Randomization, check_choice, draw
 from sadem.sim.objects import ObjectSpec, resolve_objects
 from sadem.sim.pointcloud import MeshSurfaceSource, PointCloudSource, SurfaceSamples
-from sadem.sim.poses import stable_poses
-from sadem.sim.primitives import PrimitiveConfig, PrimitiveResult, execute, settle
-from sadem.sim.scene import LayoutConfig, Scene, SceneConfig, sample_layout
-from sadem.sim.stiffness import RIGID_K, StiffnessRange
+from sadem.sim.primitives import PrimitiveConfig, PrimitiveResult, execute
+from sadem.sim.scene import LayoutConfig, Scene, SceneConfig
 from sadem.sim.task import (
     ACTION_TYPES,
     Pose,
     TaskConfig,
     is_success,
     mean_distance,
-    sample_initial,
     sample_target,
     target_from_grid,
 )
 
-STIFFNESS_MODES = ("rigid", "soft", "mixed")
-LAYOUTS = ("fixed", "random")
 N_DISTANCE_POINTS = 256
 WORLD_BOUND = 1.0
 """Observed coordinates are clipped to +-1 m: the bin spans +-0.3 m."""
-
-
-@dataclass(frozen=True)
-class Randomization:
-    """Per-episode physical randomization (uniform unless noted).
-
-    ``mass_scale`` multiplies the object's nominal mass; ``floor_friction`` is the
-    object-floor Coulomb coefficient (household materials on a bin floor);
-    ``size_scales`` are the size factors drawn from (each is a cached model).
-    """
-
-    mass_scale: tuple[float, float] = (0.8, 1.2)
-    floor_friction: tuple[float, float] = (0.75, 1.0)
-    size_scales: tuple[float, ...] = (0.95, 1.0, 1.05)
-    stiffness: StiffnessRange = StiffnessRange()
 
 
 class ManipulateEnv(gym.Env):
@@ -128,26 +108,23 @@ class ManipulateEnv(gym.Env):
         scene: SceneConfig | None = None,
         randomization: Randomization | None = None,
     ):
-        _check_choice("stiffness", stiffness, STIFFNESS_MODES)
-        _check_choice("action_type", action_type, (*ACTION_TYPES, "mixed"))
-        _check_choice("layout", layout, LAYOUTS)
-        _check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
+        self.sampler = EpisodeSampler(
+            stiffness, layout, LayoutConfig(), randomization or Randomization()
+        )
+        check_choice("action_type", action_type, (*ACTION_TYPES, "mixed"))
+        check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         if n_object_points < 1 or n_env_points < 1 or max_steps < 1:
             raise ValueError(
                 f"n_object_points, n_env_points and max_steps must be >= 1, got "
                 f"{n_object_points}, {n_env_points}, {max_steps}"
             )
         self.objects = resolve_objects(objects)
-        self.stiffness_mode = stiffness
         self.action_type_mode = action_type
-        self.layout = layout
         self.render_mode = render_mode
         self.source = source or MeshSurfaceSource(n_object_points, n_env_points)
         self.primitive = primitive or PrimitiveConfig(adhesive=adhesive)
         self.task = task or TaskConfig(max_steps=max_steps)
         self.scene_cfg = scene or SceneConfig()
-        self.randomization = randomization or Randomization()
-        self.layout_cfg = LayoutConfig()
         self.n_object_points = self.source.n_object_points
         self.n_env_points = self.source.n_env_points
 
@@ -185,49 +162,18 @@ class ManipulateEnv(gym.Env):
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}")
 
-        obj = self._cache.pick(options.get("object"), rng)
-        scale = float(rng.choice(self.randomization.size_scales))
-        scene = self._cache.scene(obj, scale)
+        episode = self.sampler.stage(self._cache, rng, options, self.task, self.primitive)
+        scene, scale = episode.scene, episode.scale
         self._scene, self._obj_scaled = scene, scene.obj
-        self._points_local = self._cache.surface(obj).points * scale
-        self._normals_local = self._cache.surface(obj).normals
+        self.stiffness, self.k_s = episode.stiffness, episode.k_s
+        self._points_local = self._cache.surface(episode.obj).points * scale
+        self._normals_local = self._cache.surface(episode.obj).normals
         self._distance_points = self._points_local[:N_DISTANCE_POINTS]
-
-        stiffness = options.get("stiffness") or self._draw(
-            self.stiffness_mode, ("rigid", "soft"), rng
-        )
-        _check_choice("stiffness", stiffness, ("rigid", "soft"))
-        if stiffness == "rigid":
-            self.k_s = RIGID_K
-        elif options.get("k_s") is not None:
-            self.k_s = float(options["k_s"])
-            if not (0.0 < self.k_s < np.inf):
-                raise ValueError(
-                    f"k_s of a soft object must be finite and > 0, got {options['k_s']!r}"
-                )
-        else:
-            self.k_s = self.randomization.stiffness.sample(rng)
-        self.stiffness = stiffness
-        self.action_type = options.get("action_type") or self._draw(
+        self.action_type = options.get("action_type") or draw(
             self.action_type_mode, ACTION_TYPES, rng
         )
-        _check_choice("action_type", self.action_type, ACTION_TYPES)
-
-        panels = sample_layout(rng, self.layout, self.scene_cfg, self.layout_cfg)
-        scene.set_layout(panels)
-        r = self.randomization
-        scene.set_physics(
-            mass=scene.nominal_mass * rng.uniform(*r.mass_scale),
-            floor_friction=rng.uniform(*r.floor_friction),
-        )
-        mujoco.mj_resetData(scene.model, scene.data)
-        init = sample_initial(
-            self._obj_scaled, stable_poses(self._obj_scaled), panels, rng, self.task
-        )
-        scene.set_object_pose(init.pos, init.quat)
-        scene.park_gripper()
-        mujoco.mj_forward(scene.model, scene.data)
-        settle(scene, self.primitive)
+        check_choice("action_type", self.action_type, ACTION_TYPES)
+        panels = episode.panels
 
         target = options.get("target")
         if target is None:
@@ -300,10 +246,6 @@ class ManipulateEnv(gym.Env):
 
     # -- internals -------------------------------------------------------------------
 
-    @staticmethod
-    def _draw(mode: str, choices: tuple[str, ...], rng: np.random.Generator) -> str:
-        return choices[int(rng.integers(len(choices)))] if mode == "mixed" else mode
-
     def _current_pose(self) -> Pose:
         pos, quat = self._scene.object_pose()
         return Pose(pos, quat / np.linalg.norm(quat))
@@ -364,11 +306,6 @@ def _xy_yaw(target) -> tuple[float, float, float]:
     if values.shape != (3,) or not np.all(np.isfinite(values)):
         raise ValueError(f"target must be a Pose or a finite (x, y, yaw), got {target!r}")
     return float(values[0]), float(values[1]), float(values[2])
-
-
-def _check_choice(name: str, value, choices) -> None:
-    if value not in choices:
-        raise ValueError(f"unknown {name} {value!r}; use one of {list(choices)}")
 
 
 def _make_renderer(model: mujoco.MjModel) -> mujoco.Renderer:

@@ -1,0 +1,116 @@
+"""The physical draw of an episode, shared by both envs: object, size, stiffness, panel
+layout, mass, friction and a settled, non-graspable initial pose."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sadem.sim.cache import SceneCache
+from sadem.sim.objects import ObjectSpec
+from sadem.sim.poses import stable_poses
+from sadem.sim.primitives import PrimitiveConfig, settle
+from sadem.sim.scene import LayoutConfig, Panel, Scene, sample_layout
+from sadem.sim.stiffness import RIGID_K, StiffnessRange
+from sadem.sim.task import TaskConfig, sample_initial
+
+STIFFNESS_MODES = ("rigid", "soft", "mixed")
+LAYOUTS = ("fixed", "random")
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Per-episode physical randomization (uniform unless noted).
+
+    ``mass_scale`` multiplies the object's nominal mass; ``floor_friction`` is the
+    object-floor Coulomb coefficient (household materials on a bin floor);
+    ``size_scales`` are the size factors drawn from (each is a cached model).
+    """
+
+    mass_scale: tuple[float, float] = (0.8, 1.2)
+    floor_friction: tuple[float, float] = (0.75, 1.0)
+    size_scales: tuple[float, ...] = (0.95, 1.0, 1.05)
+    stiffness: StiffnessRange = StiffnessRange()
+
+
+@dataclass(frozen=True)
+class Episode:
+    """What was drawn: ``obj`` (nominal size) at ``scale`` in ``scene`` (whose object is
+    the scaled one), its stiffness and ``k_s`` (inf: rigid), and the panels."""
+
+    obj: ObjectSpec
+    scale: float
+    scene: Scene
+    stiffness: str
+    k_s: float
+    panels: tuple[Panel, ...]
+
+
+@dataclass(frozen=True)
+class EpisodeSampler:
+    """Draws and stages episodes: ``stiffness_mode`` rigid / soft / mixed (half each),
+    panel ``layout`` fixed / random."""
+
+    stiffness_mode: str = "mixed"
+    layout: str = "fixed"
+    layout_cfg: LayoutConfig = LayoutConfig()
+    randomization: Randomization = Randomization()
+
+    def __post_init__(self) -> None:
+        check_choice("stiffness", self.stiffness_mode, STIFFNESS_MODES)
+        check_choice("layout", self.layout, LAYOUTS)
+
+    def stage(
+        self,
+        cache: SceneCache,
+        rng: np.random.Generator,
+        options: dict,
+        task: TaskConfig,
+        primitive: PrimitiveConfig,
+    ) -> Episode:
+        """Draw an episode (``options`` may pin ``object``, ``stiffness``, ``k_s``), write it
+        into the scene and let the object settle in its initial pose."""
+        obj = cache.pick(options.get("object"), rng)
+        scale = float(rng.choice(self.randomization.size_scales))
+        scene = cache.scene(obj, scale)
+        stiffness = options.get("stiffness") or draw(self.stiffness_mode, ("rigid", "soft"), rng)
+        check_choice("stiffness", stiffness, ("rigid", "soft"))
+        if stiffness == "rigid":
+            k_s = RIGID_K
+        elif options.get("k_s") is not None:
+            k_s = float(options["k_s"])
+            if not 0.0 < k_s < np.inf:
+                raise ValueError(
+                    f"k_s of a soft object must be finite and > 0, got {options['k_s']!r}"
+                )
+        else:
+            k_s = self.randomization.stiffness.sample(rng)
+
+        panels = sample_layout(rng, self.layout, scene.cfg, self.layout_cfg)
+        scene.set_layout(panels)
+        r = self.randomization
+        scene.set_physics(
+            mass=scene.nominal_mass * rng.uniform(*r.mass_scale),
+            floor_friction=rng.uniform(*r.floor_friction),
+        )
+        mujoco.mj_resetData(scene.model, scene.data)
+        init = sample_initial(scene.obj, stable_poses(scene.obj), panels, rng, task)
+        scene.set_object_pose(init.pos, init.quat)
+        scene.park_gripper()
+        mujoco.mj_forward(scene.model, scene.data)
+        settle(scene, primitive)
+        return Episode(
+            obj=obj, scale=scale, scene=scene, stiffness=stiffness, k_s=k_s, panels=panels
+        )
+
+
+def draw(mode: str, choices: tuple[str, ...], rng: np.random.Generator) -> str:
+    """``mode`` itself, or a uniform pick of ``choices`` when it is ``"mixed"``."""
+    return choices[int(rng.integers(len(choices)))] if mode == "mixed" else mode
+
+
+def check_choice(name: str, value, choices) -> None:
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}; use one of {list(choices)}")
