@@ -37,7 +37,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _policy(args: argparse.Namespace):
-    """The policy to show and a note on where it comes from."""
+    """The policy to show, a note on where it comes from, and the cloud sizes it needs."""
     from sadem.sim.scripted import STRATEGIES
     from sadem.sim.task import ACTION_TYPES
 
@@ -60,17 +60,21 @@ def _policy(args: argparse.Namespace):
         action, _ = model.predict(obs, deterministic=True)
         return action
 
-    return agent, f"checkpoint {path}"
+    space = model.observation_space
+    sizes = {
+        "n_object_points": int(space["object_points"].shape[0]),
+        "n_env_points": int(space["env_points"].shape[0]),
+    }
+    return agent, f"checkpoint {path}", sizes
 
 
 def _demo(args: argparse.Namespace) -> int:
     from sadem.evaluate.demo import DemoConfig, format_rows, run_demo
 
-    policy, source = _policy(args)
+    policy, source, sizes = _policy(args)
     print(f"policy: {source}")
-    rows, no_video = run_demo(
-        policy, args.out, DemoConfig(episodes=args.episodes, seed=args.seed, objects=args.objects)
-    )
+    cfg = DemoConfig(episodes=args.episodes, seed=args.seed, objects=args.objects, **sizes)
+    rows, no_video = run_demo(policy, args.out, cfg)
     print(format_rows(rows))
     if no_video:
         print(no_video)

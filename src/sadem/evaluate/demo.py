@@ -50,12 +50,15 @@ class EpisodeRow:
 
 @dataclass(frozen=True)
 class DemoConfig:
-    """What the demo runs: ``episodes`` scenes from ``seed``, ``objects`` set, films a
-    frame every ``frame_every`` control ticks (20 ms each) at ``fps``."""
+    """What the demo runs: ``episodes`` scenes from ``seed``, ``objects`` set, clouds of
+    the sizes the policy was trained on, a frame every ``frame_every`` control ticks
+    (20 ms each) played at ``fps``."""
 
     episodes: int = 4
     seed: int = 2026
     objects: str = "single"
+    n_object_points: int = 256
+    n_env_points: int = 256
     frame_every: int = 4
     fps: int = 12
     width: int = 320
@@ -72,7 +75,12 @@ def run_demo(
         raise ValueError(f"episodes must be >= 1, got {cfg.episodes}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    env = gym.make("sadem/Manipulate-v0", objects=cfg.objects).unwrapped
+    env = gym.make(
+        "sadem/Manipulate-v0",
+        objects=cfg.objects,
+        n_object_points=cfg.n_object_points,
+        n_env_points=cfg.n_env_points,
+    ).unwrapped
     renderer, no_video = None, None
     rows = []
     try:
