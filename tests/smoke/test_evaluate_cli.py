@@ -49,6 +49,13 @@ def test_demo_with_the_scripted_strategies(tmp_path, capsys):
         assert len(gifs) == 2 and all(g.stat().st_size > 1000 for g in gifs)
 
 
+def test_demo_without_arguments_runs(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["demo", "--episodes", "1"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("policy: ") and "success" in out
+
+
 def test_critic_map_marks_the_chosen_point(tmp_path):
     rng = np.random.default_rng(0)
     obs = {"object_points": rng.normal(size=(64, 3)) * 0.03, "goal_flow": np.full((64, 3), 0.01)}

@@ -45,13 +45,11 @@ def _policy(args: argparse.Namespace):
         return STRATEGIES[ACTION_TYPES[int(obs["action_type"])]](obs)
 
     if args.scripted:
-        return scripted, "scripted reference strategies"
+        return scripted, "scripted reference strategies", {}
     path = args.checkpoint or SHIPPED_LOW_LEVEL
     if args.checkpoint is None and not path.is_file():
-        return (
-            scripted,
-            "no trained checkpoint ships yet: showing the scripted reference strategies",
-        )
+        note = "no trained checkpoint ships yet: showing the scripted reference strategies"
+        return scripted, note, {}
     from sadem.agents.commands import load_low_level
 
     model = load_low_level(path)
