@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The training runs behind the shipped low-level checkpoints (issue 4).
-# Each run checkpoints model + replay buffer every 5000 steps; rerun the same line with
-# `--resume RUN_DIR` instead of `--out RUN_DIR` to continue where it stopped.
+# Each run checkpoints model + replay buffer every 5000 steps; rerunning the same line
+# continues where it stopped (it resumes when RUN_DIR/latest.json exists).
+# Learning rate 3e-4 instead of Table 1's 1e-4: the `cpu` preset's networks are 60x
+# smaller than the paper's, and the runs must make progress within a few CPU sessions.
 #
 #   bash scripts/train_low_level.sh single   # (i) the rectangular box, mixed stiffness and action types
 #   bash scripts/train_low_level.sh cuboid   # (ii) the approximate-cuboid set
@@ -17,7 +19,7 @@ run_dir="$runs/low_${set_name}"
 if [ -f "$run_dir/latest.json" ]; then
     where=(--resume "$run_dir")
 else
-    where=(--out "$run_dir")
+    where=(--out "$run_dir" --learning-rate 3e-4)
 fi
 exec sadem train low --preset cpu --objects "$set_name" --stiffness mixed --action-type mixed \
     --layout fixed --total-steps "$steps" --seed 0 --n-envs 1 \

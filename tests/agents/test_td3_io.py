@@ -32,6 +32,28 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
     assert loaded.critic_updates_per_step == 2.0
 
 
+def test_replay_buffer_npz_round_trip_keeps_only_filled_part(tmp_path):
+    model, _ = short_run(0)
+    buf = model.replay_buffer
+    model.save_replay_buffer(tmp_path / "rb.npz")
+    model.save_replay_buffer(tmp_path / "rb.pkl")
+    assert (tmp_path / "rb.npz").stat().st_size < (tmp_path / "rb.pkl").stat().st_size / 5
+
+    fresh, _ = short_run(1)
+    fresh.load_replay_buffer(tmp_path / "rb.npz")
+    got = fresh.replay_buffer
+    assert (got.pos, got.full) == (buf.pos, buf.full)
+    for store in ("observations", "next_observations", "geometry", "next_geometry"):
+        for key, value in getattr(buf, store).items():
+            np.testing.assert_array_equal(getattr(got, store)[key], value)
+    for name in ("actions", "rewards", "dones", "timeouts"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(buf, name))
+
+    other = make_model(get_preset("cpu", buffer_size=500), fresh.get_env(), seed=0)
+    with pytest.raises(ValueError, match="500 slots x 2 envs, this one 250 x 2"):
+        other.load_replay_buffer(tmp_path / "rb.npz")
+
+
 def test_same_seed_same_result():
     a, _ = short_run(3)
     b, _ = short_run(3)
@@ -85,7 +107,7 @@ def test_train_resume_and_eval_cli(tmp_path, capsys, monkeypatch):
     )
     assert json.loads((run / "latest.json").read_text())["steps"] == 60
     assert (run / "checkpoints" / "model_30.zip").is_file()
-    assert (run / "replay_buffer.pkl").is_file()
+    assert (run / "replay_buffer.npz").is_file()
     assert len((run / "evals.jsonl").read_text().splitlines()) == 2
     config = json.loads((run / "config.json").read_text())
     assert config["agent"]["name"] == "cpu" and config["run"]["total_steps"] == 60

@@ -9,7 +9,7 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from sadem.agents.config import PRESETS
+from sadem.agents.config import PRESETS, get_preset
 from sadem.agents.training import (
     ENV_ID,
     RunConfig,
@@ -39,6 +39,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     low.add_argument("--eval-every", type=int, default=10_000)
     low.add_argument("--eval-episodes", type=int, default=20)
     low.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR")
+    low.add_argument(
+        "--learning-rate",
+        type=float,
+        default=None,
+        help="override the preset's learning rate (new runs only; saved in config.json)",
+    )
     low.add_argument("--env", default=ENV_ID, help=argparse.SUPPRESS)
     low.add_argument("--no-progress", action="store_true")
     low.set_defaults(func=_train_low)
@@ -92,15 +98,24 @@ def _train_low(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         env=args.env,
     )
+    agent = None
     if args.resume is not None:
         if not args.resume.is_dir():
             raise FileNotFoundError(f"run directory {args.resume} does not exist")
+        if args.learning_rate is not None:
+            raise ValueError(
+                "--learning-rate applies to new runs; a resumed run keeps its config.json"
+            )
         run_dir, resume = args.resume, True
     else:
         if args.out is None:
             raise ValueError("give --out RUN_DIR for a new run, or --resume RUN_DIR")
         run_dir, resume = args.out, False
-    train(run, run_dir, resume=resume, progress=not args.no_progress)
+        if args.learning_rate is not None:
+            if not args.learning_rate > 0:
+                raise ValueError(f"--learning-rate must be positive, got {args.learning_rate}")
+            agent = get_preset(args.preset, learning_rate=args.learning_rate)
+    train(run, run_dir, agent=agent, resume=resume, progress=not args.no_progress)
     print(f"run saved in {run_dir}")
     return 0
 
@@ -136,8 +151,6 @@ def _eval_low(args: argparse.Namespace) -> int:
     _positive("--episodes", args.episodes)
     model = load_low_level(args.checkpoint, args.preset)
     space = model.observation_space
-    from sadem.agents.config import get_preset
-
     agent = get_preset(
         model.preset,
         n_object_points=space["object_points"].shape[0],

@@ -22,7 +22,9 @@ logging. What differs from SB3's TD3:
 from __future__ import annotations
 
 import copy
+import io
 from dataclasses import asdict
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -178,6 +180,62 @@ class HybridReplayBuffer(DictReplayBuffer):
             for key, value in self._indices(o).items():
                 store[key][self.pos] = value
         super().add(obs, next_obs, action, reward, done, infos)
+
+    # -- compact files ---------------------------------------------------------------
+
+    def _stores(self) -> dict[str, dict[str, np.ndarray]]:
+        return {
+            "obs": self.observations,
+            "next_obs": self.next_observations,
+            "geometry": self.geometry,
+            "next_geometry": self.next_geometry,
+            "": {
+                "actions": self.actions,
+                "rewards": self.rewards,
+                "dones": self.dones,
+                "timeouts": self.timeouts,
+            },
+        }
+
+    def save_npz(self, path: str | Path) -> None:
+        """Write the filled part of the buffer (not the preallocated rest) to ``path``.
+
+        A pickled SB3 buffer holds all ``buffer_size`` slots however few are filled
+        (886 MB at 100 k slots); this file grows with the transitions stored.
+        """
+        filled = self.buffer_size if self.full else self.pos
+        arrays = {
+            f"{group}/{key}": value[:filled]
+            for group, store in self._stores().items()
+            for key, value in store.items()
+        }
+        meta = np.array([self.pos, int(self.full), self.buffer_size, self.n_envs], np.int64)
+        with open(path, "wb") as f:
+            np.savez(f, __meta__=meta, **arrays)
+
+    def load_npz(self, path: str | Path) -> None:
+        """Fill the buffer from :meth:`save_npz`'s file; a mismatch raises ValueError."""
+        with np.load(path) as data:
+            pos, full, size, n_envs = (int(v) for v in data["__meta__"])
+            if (size, n_envs) != (self.buffer_size, self.n_envs):
+                raise ValueError(
+                    f"replay buffer {path} has {size} slots x {n_envs} envs, this one "
+                    f"{self.buffer_size} x {self.n_envs}"
+                )
+            filled = size if full else pos
+            for group, store in self._stores().items():
+                for key, value in store.items():
+                    name = f"{group}/{key}"
+                    if name not in data.files:
+                        raise ValueError(f"replay buffer {path} has no array {name!r}")
+                    saved = data[name]
+                    if saved.shape[1:] != value.shape[1:] or saved.shape[0] != filled:
+                        raise ValueError(
+                            f"replay buffer {path}: array {name!r} has shape {saved.shape}, "
+                            f"expected ({filled}, *{value.shape[1:]})"
+                        )
+                    value[:filled] = saved
+        self.pos, self.full = pos, bool(full)
 
     def _get_samples(  # type: ignore[override]
         self, batch_inds: np.ndarray, env: Any = None
@@ -453,6 +511,24 @@ class HybridTD3(TD3):
             "backbone": asdict(resolve_backbone(kwargs.get("backbone", "cpu"))),
         }
         super()._setup_model()
+
+    def save_replay_buffer(self, path: str | Path | io.BufferedIOBase) -> None:
+        """SB3's pickle, or, for a path ending in ``.npz``, only the filled transitions."""
+        if isinstance(path, str | Path) and str(path).endswith(".npz"):
+            self.replay_buffer.save_npz(path)
+        else:
+            super().save_replay_buffer(path)
+
+    def load_replay_buffer(
+        self,
+        path: str | Path | io.BufferedIOBase,
+        truncate_last_traj: bool = True,
+    ) -> None:
+        """Load either format of :meth:`save_replay_buffer`."""
+        if isinstance(path, str | Path) and str(path).endswith(".npz"):
+            self.replay_buffer.load_npz(path)
+        else:
+            super().load_replay_buffer(path, truncate_last_traj)
 
     def _sample_action(
         self, learning_starts: int, action_noise: Any = None, n_envs: int = 1

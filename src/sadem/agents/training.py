@@ -4,7 +4,7 @@ A run directory holds::
 
     config.json           resolved configuration (agent preset + run settings)
     checkpoints/model_<steps>.zip
-    replay_buffer.pkl     replay buffer of the latest checkpoint
+    replay_buffer.npz     replay buffer of the latest checkpoint (filled part only)
     latest.json           {"steps": ..., "model": "checkpoints/model_<steps>.zip"}
     evals.jsonl           one line per periodic evaluation
     tb/                   TensorBoard logs
@@ -34,6 +34,7 @@ from sadem.agents.config import AgentConfig, get_preset, make_model
 
 ENV_ID = "sadem/Manipulate-v0"
 SYNTHETIC = "synthetic"
+REPLAY_BUFFER = "replay_buffer.npz"
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,7 @@ def write_checkpoint(model: Any, run_dir: Path) -> Path:
     ckpt = run_dir / "checkpoints" / f"model_{steps}.zip"
     ckpt.parent.mkdir(parents=True, exist_ok=True)
     _atomic_save(ckpt, model.save, "zip")
-    _atomic_save(run_dir / "replay_buffer.pkl", model.save_replay_buffer, "pkl")
+    _atomic_save(run_dir / REPLAY_BUFFER, model.save_replay_buffer, "npz")
     pointer = {"steps": steps, "model": str(ckpt.relative_to(run_dir))}
     atomic_write_text(run_dir / "latest.json", json.dumps(pointer))
     return ckpt
@@ -272,7 +273,9 @@ def train(
     if resume:
         ckpt, done = latest_checkpoint(run_dir)
         model = HybridTD3.load(ckpt, env=env, tensorboard_log=tb)
-        model.load_replay_buffer(run_dir / "replay_buffer.pkl")
+        buffer = run_dir / REPLAY_BUFFER
+        # Runs from before the compact format hold SB3's pickle.
+        model.load_replay_buffer(buffer if buffer.is_file() else run_dir / "replay_buffer.pkl")
     else:
         model = make_model(agent, env, seed=run.seed, tensorboard_log=tb)
         done = 0
