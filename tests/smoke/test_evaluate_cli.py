@@ -64,3 +64,22 @@ def test_critic_map_marks_the_chosen_point(tmp_path):
     assert path.read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(ValueError, match="one value per object point"):
         critic_map_png(obs, np.zeros(10), np.array([3.0, 1.0, 0.0, 0.0]), tmp_path / "bad.png")
+
+
+def test_agent_policy_scores_the_object_points_and_picks_the_best(tmp_path):
+    import gymnasium as gym
+
+    from sadem.agents.config import get_preset, make_model
+    from sadem.evaluate.demo import AgentPolicy
+
+    env = gym.make("sadem/Manipulate-v0", n_object_points=64, n_env_points=64)
+    model = make_model(get_preset("cpu"), env, seed=0)
+    policy = AgentPolicy(model)
+    obs, _ = env.reset(seed=3)
+    scores = policy.point_scores(obs)
+    action = policy(obs)
+    assert scores.shape == (64,) and np.isfinite(scores).all()
+    assert int(action[0]) == int(np.argmax(scores))
+    assert np.linalg.norm(action[1:4]) == pytest.approx(1.0, abs=1e-4)
+    critic_map_png(obs, scores, action, tmp_path / "q.png")
+    env.close()

@@ -51,19 +51,15 @@ def _policy(args: argparse.Namespace):
         note = "no trained checkpoint ships yet: showing the scripted reference strategies"
         return scripted, note, {}
     from sadem.agents.commands import load_low_level
+    from sadem.evaluate.demo import AgentPolicy
 
     model = load_low_level(path)
-
-    def agent(obs: dict):
-        action, _ = model.predict(obs, deterministic=True)
-        return action
-
     space = model.observation_space
     sizes = {
         "n_object_points": int(space["object_points"].shape[0]),
         "n_env_points": int(space["env_points"].shape[0]),
     }
-    return agent, f"checkpoint {path}", sizes
+    return AgentPolicy(model), f"checkpoint {path}", sizes
 
 
 def _demo(args: argparse.Namespace) -> int:

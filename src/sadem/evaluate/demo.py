@@ -33,6 +33,27 @@ class ScoredPolicy(Protocol):
         ...
 
 
+class AgentPolicy:
+    """A trained :class:`~sadem.agents.td3.HybridTD3` as a :class:`ScoredPolicy`: greedy
+    actions, and the twin critics' first Q map over the object points."""
+
+    def __init__(self, model) -> None:
+        self.model = model
+
+    def __call__(self, obs: dict) -> np.ndarray:
+        action, _ = self.model.predict(obs, deterministic=True)
+        return np.asarray(action)
+
+    def point_scores(self, obs: dict) -> np.ndarray:
+        import torch as th
+
+        policy = self.model.policy
+        tensors, _ = policy.obs_to_tensor(obs)
+        with th.no_grad():
+            _, q = policy.point_scores(policy.scene(tensors))
+        return q[0].cpu().numpy()
+
+
 @dataclass(frozen=True)
 class EpisodeRow:
     """One demo episode, as printed."""
@@ -216,7 +237,7 @@ def critic_map_png(obs: dict, scores: np.ndarray, action: np.ndarray, path: str 
     p = points[index]
     ax.scatter(*p, s=60, c="red", marker="o", label="chosen point")
     ax.quiver(*p, *(0.06 * direction), color="red", linewidth=2)
-    fig.colorbar(sc, ax=ax, shrink=0.7, label="critic score Q")
+    fig.colorbar(sc, ax=ax, shrink=0.7, pad=0.12, label="critic score Q")
     centre = np.concatenate([points, target]).mean(axis=0)
     half = float(np.ptp(np.concatenate([points, target]), axis=0).max()) / 2 + 0.02
     for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
