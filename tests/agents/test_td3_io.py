@@ -85,6 +85,7 @@ def test_train_resume_and_eval_cli(tmp_path, capsys, monkeypatch):
     )
     run = tmp_path / "run"
     common = ["--env", "synthetic", "--n-envs", "1", "--seed", "1", "--no-progress"]
+    common += ["--action-type", "poke", "--layout", "fixed"]
     assert (
         run_cli(
             [
@@ -145,6 +146,12 @@ def test_train_resume_and_eval_cli(tmp_path, capsys, monkeypatch):
     printed = json.loads(capsys.readouterr().out)
     assert {"success_rate", "success_rate_rigid", "success_rate_soft", "episodes"} <= set(printed)
     assert printed["episodes"] == 3
+    # Scene settings not given are the ones the checkpoint was trained on.
+    assert (printed["action_type"], printed["layout"], printed["objects"]) == (
+        "poke",
+        "fixed",
+        "single",
+    )
     assert json.loads(out.read_text())["episodes"] == 3
 
     with pytest.raises(ValueError, match="preset 'cpu', not 'paper'"):

@@ -9,6 +9,7 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+from sadem.agents.baselines import BASELINES
 from sadem.agents.config import PRESETS, get_preset
 from sadem.agents.training import (
     ENV_ID,
@@ -20,6 +21,15 @@ from sadem.agents.training import (
     load_run_config,
     train,
 )
+
+SHIPPED_LOW_LEVEL = Path(__file__).resolve().parent.parent / "checkpoints" / "low_single.zip"
+# Scene settings of `sadem eval low` when neither the command line nor the checkpoint says.
+EVAL_SCENE_DEFAULTS = {
+    "objects": "single",
+    "stiffness": "mixed",
+    "action_type": "mixed",
+    "layout": "random",
+}
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -51,13 +61,22 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
     eval_p = subparsers.add_parser("eval", help="evaluate an agent")
     eval_sub = eval_p.add_subparsers(dest="target", required=True)
-    ev = eval_sub.add_parser("low", help="evaluate a low-level checkpoint")
-    ev.add_argument("--checkpoint", type=Path, required=True, help="model .zip or run directory")
+    ev = eval_sub.add_parser(
+        "low",
+        help="evaluate a low-level checkpoint (default: the shipped one) or a baseline",
+        description="Evaluate a low-level policy on seeded episodes. Scene settings left out "
+        "are those the checkpoint was trained on (or single / mixed / mixed / random).",
+    )
+    who = ev.add_mutually_exclusive_group()
+    who.add_argument("--checkpoint", type=Path, default=None, help="model .zip or run directory")
+    who.add_argument(
+        "--baseline", choices=sorted(BASELINES), help="a reference policy instead of an agent"
+    )
     ev.add_argument("--preset", default=None, choices=sorted(PRESETS), help="expected preset")
-    ev.add_argument("--objects", default="single")
-    ev.add_argument("--stiffness", default="mixed")
-    ev.add_argument("--action-type", default="mixed")
-    ev.add_argument("--layout", default="random")
+    ev.add_argument("--objects", default=None)
+    ev.add_argument("--stiffness", default=None)
+    ev.add_argument("--action-type", default=None)
+    ev.add_argument("--layout", default=None)
     ev.add_argument("--episodes", type=int, default=100)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--out", type=Path, default=None, help="JSON result file")
@@ -149,32 +168,44 @@ def load_low_level(path: Path, preset: str | None = None) -> Any:
 
 def _eval_low(args: argparse.Namespace) -> int:
     _positive("--episodes", args.episodes)
-    model = load_low_level(args.checkpoint, args.preset)
-    space = model.observation_space
-    agent = get_preset(
-        model.preset,
-        n_object_points=space["object_points"].shape[0],
-        n_env_points=space["env_points"].shape[0],
-    )
-    run = RunConfig(
-        preset=model.preset,
-        objects=args.objects,
-        stiffness=args.stiffness,
-        action_type=args.action_type,
-        layout=args.layout,
-        env=args.env,
-    )
+    if args.baseline is not None:
+        name = args.baseline
+        model: Any = BASELINES[name](seed=args.seed) if name == "random" else BASELINES[name]()
+        agent = get_preset(args.preset or "cpu")
+        trained_on: dict[str, str] = {}
+        out_dir = Path.cwd()
+    else:
+        path = args.checkpoint or SHIPPED_LOW_LEVEL
+        if args.checkpoint is None and not path.is_file():
+            raise FileNotFoundError(
+                f"no checkpoint ships in this install ({path}); give --checkpoint PATH"
+            )
+        model = load_low_level(path, args.preset)
+        space = model.observation_space
+        agent = get_preset(
+            model.preset,
+            n_object_points=space["object_points"].shape[0],
+            n_env_points=space["env_points"].shape[0],
+        )
+        trained_on = getattr(model, "trained_on", None) or {}
+        ckpt = _resolve_checkpoint(path)
+        name = ckpt.stem
+        # Not into an installed package: results of the shipped agent go to the cwd.
+        out_dir = ckpt.parent if args.checkpoint is not None else Path.cwd()
+    scene = {
+        key: getattr(args, key) or trained_on.get(key) or default
+        for key, default in EVAL_SCENE_DEFAULTS.items()
+    }
+    run = RunConfig(preset=agent.name, env=args.env, **scene)
     result = evaluate(model, env_factory(run, agent), args.episodes, args.seed, not args.json)
     result.update(
-        checkpoint=str(args.checkpoint),
-        objects=args.objects,
-        stiffness=args.stiffness,
-        action_type=args.action_type,
+        policy=str(args.checkpoint or args.baseline or SHIPPED_LOW_LEVEL),
+        **scene,
         seed=args.seed,
     )
-    ckpt = _resolve_checkpoint(args.checkpoint)
-    out = args.out or ckpt.with_name(
-        f"eval_{ckpt.stem}_{args.objects}_{args.stiffness}_{args.action_type}_s{args.seed}.json"
+    out = args.out or out_dir / (
+        f"eval_{name}_{scene['objects']}_{scene['stiffness']}_{scene['action_type']}"
+        f"_{scene['layout']}_s{args.seed}.json"
     )
     atomic_write_text(out, json.dumps(result, indent=2))
     summary = {k: v for k, v in result.items() if k != "records"}

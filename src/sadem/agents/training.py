@@ -279,6 +279,13 @@ def train(
     else:
         model = make_model(agent, env, seed=run.seed, tensorboard_log=tb)
         done = 0
+    # Saved with every checkpoint: `sadem eval low` evaluates on these unless told otherwise.
+    model.trained_on = {
+        "objects": run.objects,
+        "stiffness": run.stiffness,
+        "action_type": run.action_type,
+        "layout": run.layout,
+    }
     callbacks = [Checkpoint(run_dir, run.checkpoint_every)]
     if run.eval_every > 0 and run.eval_episodes > 0:
         eval_env = env_factory(run, agent)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-SHIPPED_LOW_LEVEL = Path(__file__).resolve().parent.parent / "checkpoints" / "low_single.zip"
+from sadem.agents.commands import SHIPPED_LOW_LEVEL
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:

@@ -1,0 +1,38 @@
+"""The reference policies of ``sadem eval low --baseline`` on the MuJoCo env."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sadem.agents.baselines import RandomPolicy, ScriptedPolicy
+from sadem.cli import main
+
+
+def batch(obs):
+    return {k: np.asarray(v)[None] for k, v in obs.items()}
+
+
+def test_baselines_return_valid_batched_actions():
+    import gymnasium as gym
+
+    env = gym.make("sadem/Manipulate-v0", n_object_points=64, n_env_points=64)
+    obs, _ = env.reset(seed=0)
+    for policy in (RandomPolicy(0), ScriptedPolicy()):
+        actions, state = policy.predict(batch(obs))
+        assert actions.shape == (1, 4) and state is None
+        assert 0 <= actions[0, 0] <= 63
+        assert np.linalg.norm(actions[0, 1:]) == pytest.approx(1.0, abs=1e-5)
+    a, _ = RandomPolicy(3).predict(batch(obs))
+    b, _ = RandomPolicy(3).predict(batch(obs))
+    np.testing.assert_array_equal(a, b)
+    env.close()
+
+
+def test_eval_low_baseline_cli(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["eval", "low", "--baseline", "scripted", "--episodes", "2", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["episodes"] == 2 and printed["policy"] == "scripted"
+    written = list(tmp_path.glob("eval_scripted_single_mixed_mixed_random_s0.json"))
+    assert len(written) == 1 and len(json.loads(written[0].read_text())["records"]) == 2
