@@ -1,9 +1,9 @@
-"""HybridTD3 learns the synthetic per-point task (>= 85 % of the optimal return).
+"""HybridTD3 learns the synthetic per-point task (>= 90 % of the optimal return).
 
-The issue asks for >= 90 % in a CI-sized budget; measured here: 88.7 % after 4000 steps
-(about 100 s on 2 loaded cores), and across seeds and budgets of 2000 to 5000 steps the
-greedy return oscillates between 83 and 95 % (benchmarks/RESULTS_train.md), so the
-default-run threshold is 85 %, which a broken learner does not reach.
+Measured (greedy policy, 60 held-out episodes, 1 torch thread): 97.9 % and 98.9 % of the
+optimal return after 3000 env steps with seeds 0 and 1 (81 % and 87 % after 1000);
+untrained about -7 %. The test runs 3000 steps (about a minute on 2 cores) and asserts
+the issue's 90 %.
 
 The task is one terminating push per episode (``horizon=1, terminate=True``; see
 :mod:`sadem.agents.synthetic` for why a truncated multi-step episode hides the per-point
@@ -12,8 +12,7 @@ push depends on the action type (the critic's condition), the best direction on 
 The agent is the ``cpu`` backbone as shipped (softmax lambda 10, Table 1's update ratio
 of 2 critic + 0.5 actor updates per env step, batch 64) with, so that it learns in about a
 minute on 2 cores: learning rate 1e-3 instead of Table 1's 1e-4, 64-wide heads instead of
-32, and exploration noise 0.2 instead of 0.1 on the push direction (measured: with 0.1 and
-32-wide heads the same budget plateaus at 83 to 89 %).
+32, and exploration noise 0.2 instead of 0.1 on the push direction.
 """
 
 import numpy as np
@@ -24,7 +23,7 @@ from sadem.agents.config import get_preset, make_model
 from sadem.agents.synthetic import PerPointPushEnv
 
 N_POINTS = 8
-TOTAL_STEPS = 4000
+TOTAL_STEPS = 3000
 
 
 def make_env():
@@ -42,7 +41,9 @@ def return_ratio(model, episodes=60, seed=10_000):
         optimal += env.optimal_return()
         done = False
         while not done:
-            action, _ = model.predict({k: np.asarray(v)[None] for k, v in obs.items()}, True)
+            action, _ = model.predict(
+                {k: np.asarray(v)[None] for k, v in obs.items()}, deterministic=True
+            )
             obs, reward, terminated, truncated, _ = env.step(action[0])
             achieved += reward
             done = terminated or truncated
@@ -67,12 +68,12 @@ def trained():
     return model, untrained
 
 
-def test_reaches_85_percent_of_optimal_return(trained):
+def test_reaches_90_percent_of_optimal_return(trained):
     model, untrained = trained
     ratio = return_ratio(model)
     assert untrained < 0.3, untrained
     print(f"untrained {untrained:.1%}, trained {ratio:.1%} of the optimal return")
-    assert ratio >= 0.85, f"greedy return is {ratio:.1%} of the oracle's"
+    assert ratio >= 0.90, f"greedy return is {ratio:.1%} of the oracle's"
 
 
 def test_picks_the_known_best_point(trained):
@@ -89,7 +90,9 @@ def test_picks_the_known_best_point(trained):
             obs, _ = env.reset(seed=20_000 + i)
             env.kind = kind
             obs = env._obs()
-            action, _ = model.predict({k: np.asarray(v)[None] for k, v in obs.items()}, True)
+            action, _ = model.predict(
+                {k: np.asarray(v)[None] for k, v in obs.items()}, deterministic=True
+            )
             goal = obs["goal_flow"][0] / np.linalg.norm(obs["goal_flow"][0])
             alignments.append(sign * float(env.normals[int(action[0, 0])] @ goal))
         assert np.mean(alignments) > 0.5, (kind, np.mean(alignments))

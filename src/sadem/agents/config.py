@@ -23,18 +23,18 @@ class AgentConfig:
 
     ``final_learning_rate``: when set, the learning rate decays linearly from
     ``learning_rate`` to it over each ``learn()`` call (SB3's progress); ``None`` keeps it
-    constant (Table 1). A decay settles the per-point Q maps, whose argmax otherwise keeps
-    flipping between near-equal points late in a short run.
+    constant (Table 1).
 
     ``softmax_lambda``: lambda of the point selection softmax(lambda q). The default is
     :data:`~sadem.agents.hybrid.LAMBDA_INVERSE_TEMPERATURE` (10, Table 1's "temperature
     0.1" read as a temperature, q / 0.1, as HACman's code does), not the issue's literal
     lambda = 0.1 (:data:`~sadem.agents.hybrid.LAMBDA_TABLE1_LITERAL`, still available by
-    name: ``get_preset(name, softmax_lambda="table1-literal")``): with per-step rewards of
-    order 0.1-1, lambda = 0.1 makes the selection, the bootstrap of Eq. 4 and the actor
-    weights of Eq. 3 nearly uniform over the points, and on the synthetic task it learned
-    less than half as much in the same budget (27 % against 66 % of the optimal return
-    after 1000 steps; ``benchmarks/RESULTS_train.md``).
+    name: ``get_preset(name, softmax_lambda="table1-literal")``). The reason is the reward
+    scale of the low-level env: returns are sums of distances in metres, so Q differences
+    between points are below 1, and lambda = 0.1 makes the training-time selection, the
+    bootstrap of Eq. 4 and the weights of Eq. 3 uniform over the points (exp(0.1 dq) < 1.1).
+    On the synthetic tasks, whose greedy policies are what is scored, both values learn
+    alike (``benchmarks/RESULTS_train.md``), so that test does not decide it.
     """
 
     name: str
