@@ -19,13 +19,20 @@ def test_plot_curves_from_evaluation_logs(tmp_path, capsys):
     write_run(
         tmp_path / "run_a",
         [
-            {"steps": 2000, "success_rate": 0.2, "success_rate_rigid": 0.3, "success_rate_soft": 0},
+            {
+                "steps": 2000,
+                "success_rate": 0.2,
+                "success_rate_rigid": 0.3,
+                "success_rate_soft": 0,
+                "mean_final_distance": 0.05,
+            },
             {"steps": 1000, "success_rate": 0, "success_rate_rigid": None, "success_rate_soft": 0},
         ],
     )
     curve = load_curve(tmp_path / "run_a")
     np.testing.assert_array_equal(curve.steps, [1000, 2000])  # sorted by steps
     assert np.isnan(curve.success_rigid[0])
+    assert np.isnan(curve.final_distance[0]) and curve.final_distance[1] == 0.05
     out = tmp_path / "curves.png"
     assert main(["plot", "curves", str(tmp_path / "run_a"), "--out", str(out)]) == 0
     assert out.stat().st_size > 1000 and out.read_bytes()[:4] == b"\x89PNG"

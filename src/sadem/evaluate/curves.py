@@ -2,7 +2,9 @@
 
 A training run (``sadem train low``) appends one JSON line per periodic evaluation to
 ``RUN_DIR/evals.jsonl``: ``{"steps": ..., "success_rate": ..., "success_rate_rigid":
-..., "success_rate_soft": ..., ...}``.
+..., "success_rate_soft": ..., "mean_final_distance": ..., ...}``. Below the success
+rates a second panel shows the mean final distance to the target, which shows progress
+before the first successes do.
 """
 
 from __future__ import annotations
@@ -18,14 +20,15 @@ EVALS_FILE = "evals.jsonl"
 
 @dataclass(frozen=True)
 class Curve:
-    """One run's evaluations: ``steps`` ``(K,)`` and success rates ``(K,)`` (NaN where a
-    stiffness had no episode)."""
+    """One run's evaluations: ``steps`` ``(K,)``, success rates ``(K,)`` (NaN where a
+    stiffness had no episode) and mean final distances in metres (NaN where not logged)."""
 
     name: str
     steps: np.ndarray
     success: np.ndarray
     success_rigid: np.ndarray
     success_soft: np.ndarray
+    final_distance: np.ndarray
 
 
 def load_curve(run_dir: str | Path) -> Curve:
@@ -46,6 +49,7 @@ def load_curve(run_dir: str | Path) -> Curve:
                     row.get("success_rate"),
                     row.get("success_rate_rigid"),
                     row.get("success_rate_soft"),
+                    row.get("mean_final_distance"),
                 )
             )
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
@@ -57,7 +61,7 @@ def load_curve(run_dir: str | Path) -> Curve:
     def column(k: int) -> np.ndarray:
         return np.array([np.nan if r[k] is None else float(r[k]) for r in rows])
 
-    return Curve(run_dir.name, column(0), column(1), column(2), column(3))
+    return Curve(run_dir.name, *(column(k) for k in range(5)))
 
 
 def plot_curves(run_dirs: list[str | Path], path: str | Path, by_stiffness: bool = True) -> Path:
@@ -66,9 +70,9 @@ def plot_curves(run_dirs: list[str | Path], path: str | Path, by_stiffness: bool
     from matplotlib.figure import Figure
 
     curves = [load_curve(d) for d in run_dirs]
-    fig = Figure(figsize=(7.0, 4.2), dpi=120)
+    fig = Figure(figsize=(7.0, 5.6), dpi=120)
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
+    ax, ax_dist = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
     for curve in curves:
         (line,) = ax.plot(curve.steps, curve.success, marker="o", ms=3, label=f"{curve.name}")
         if by_stiffness:
@@ -84,11 +88,15 @@ def plot_curves(run_dirs: list[str | Path], path: str | Path, by_stiffness: bool
                         color=line.get_color(),
                         label=f"{curve.name} ({tag})",
                     )
-    ax.set_xlabel("env steps")
+        ax_dist.plot(curve.steps, 100 * curve.final_distance, color=line.get_color())
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    ax_dist.set_xlabel("env steps")
+    ax_dist.set_ylabel("mean final\ndistance [cm]")
+    ax_dist.set_ylim(bottom=0)
+    ax_dist.grid(alpha=0.3)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
