@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The training runs behind the shipped low-level checkpoints (issue 4).
 # Each run checkpoints model + replay buffer every 5000 steps; rerunning the same line
-# continues where it stopped (it resumes when RUN_DIR/latest.json exists).
+# continues where it stopped (it resumes when RUN_DIR/latest.json exists). Stop a run with
+# SIGTERM (`kill PID`) or Ctrl-C: it ends after the current step and writes a checkpoint.
 # Learning rate 3e-4 instead of Table 1's 1e-4: the `cpu` preset's networks are 60x
 # smaller than the paper's, and the runs must make progress within a few CPU sessions.
 #

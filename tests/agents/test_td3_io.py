@@ -164,3 +164,33 @@ def test_train_resume_and_eval_cli(tmp_path, capsys, monkeypatch):
     bogus.write_text("not a model")
     with pytest.raises(ValueError, match="not a Stable-Baselines3 checkpoint"):
         run_cli(["eval", "low", "--checkpoint", str(bogus)])
+
+
+def test_sigterm_stops_training_with_a_final_checkpoint(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    run = tmp_path / "run"
+    argv = [sys.executable, "-m", "sadem.cli", "train", "low", "--env", "synthetic"]
+    argv += ["--out", str(run), "--total-steps", "1000000", "--checkpoint-every", "200"]
+    argv += ["--eval-every", "0", "--no-progress"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    try:
+        deadline = time.monotonic() + 120
+        while not (run / "latest.json").is_file():
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "no checkpoint within 120 s"
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err.decode()
+    assert "stopped by SIGTERM" in out.decode()
+    steps = json.loads((run / "latest.json").read_text())["steps"]
+    assert steps >= 200 and (run / "checkpoints" / f"model_{steps}.zip").is_file()
+    assert load_low_level(run).num_timesteps == steps

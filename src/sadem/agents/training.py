@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import tempfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -171,6 +172,31 @@ class ProgressBar(BaseCallback):
         self.bar.close()
 
 
+class StopOnSignal(BaseCallback):
+    """Ends ``learn()`` after the current env step on SIGINT / SIGTERM, so that the run's
+    final checkpoint is written (an interrupted run resumes where it stopped)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.requested: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def _request(self, signum: int, frame: Any) -> None:
+        self.requested = signum
+
+    def _on_training_start(self) -> None:
+        self._previous = {sig: signal.signal(sig, self._request) for sig in self.SIGNALS}
+
+    def _on_step(self) -> bool:
+        return self.requested is None
+
+    def _on_training_end(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
 class Checkpoint(BaseCallback):
     """Checkpoint (model, replay buffer, pointer) every ``every`` steps and at the end."""
 
@@ -286,7 +312,8 @@ def train(
         "action_type": run.action_type,
         "layout": run.layout,
     }
-    callbacks = [Checkpoint(run_dir, run.checkpoint_every)]
+    stop = StopOnSignal()
+    callbacks: list[BaseCallback] = [stop, Checkpoint(run_dir, run.checkpoint_every)]
     if run.eval_every > 0 and run.eval_episodes > 0:
         eval_env = env_factory(run, agent)
         callbacks.append(
@@ -303,4 +330,7 @@ def train(
             tb_log_name="low",
         )
     env.close()
+    if stop.requested is not None:
+        name = signal.Signals(stop.requested).name
+        print(f"stopped by {name} at {model.num_timesteps} steps; checkpoint written")
     return model
