@@ -37,7 +37,13 @@ class RandomPolicy:
 
 
 class ScriptedPolicy:
-    """:data:`sadem.sim.scripted.STRATEGIES`, the one of each observation's action type."""
+    """:data:`sadem.sim.scripted.STRATEGIES`, the one of each observation's action type.
+
+    Deterministic; ``seed`` is accepted so that every baseline is built alike.
+    """
+
+    def __init__(self, seed: int = 0) -> None:
+        del seed
 
     def predict(self, obs: dict[str, Any], deterministic: bool = True) -> tuple[np.ndarray, None]:
         actions = [STRATEGIES[ACTION_TYPES[int(o["action_type"])]](o) for o in _unbatch(obs)]

@@ -170,7 +170,7 @@ def _eval_low(args: argparse.Namespace) -> int:
     _positive("--episodes", args.episodes)
     if args.baseline is not None:
         name = args.baseline
-        model: Any = BASELINES[name](seed=args.seed) if name == "random" else BASELINES[name]()
+        model: Any = BASELINES[name](seed=args.seed)
         agent = get_preset(args.preset or "cpu")
         trained_on: dict[str, str] = {}
         out_dir = Path.cwd()
