@@ -139,7 +139,8 @@ def _train_low(args: argparse.Namespace) -> int:
     return 0
 
 
-def _resolve_checkpoint(path: Path) -> Path:
+def _resolve_checkpoint(path: str | Path) -> Path:
+    path = Path(path)
     if path.is_dir():
         return latest_checkpoint(path)[0]
     if not path.is_file():
@@ -147,7 +148,7 @@ def _resolve_checkpoint(path: Path) -> Path:
     return path
 
 
-def load_low_level(path: Path, preset: str | None = None) -> Any:
+def load_low_level(path: str | Path, preset: str | None = None) -> Any:
     """Load a low-level checkpoint; a wrong preset or a foreign file raises ValueError."""
     from sadem.agents.td3 import HybridTD3
 
