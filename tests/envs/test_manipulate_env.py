@@ -36,8 +36,22 @@ def test_every_object_set_resets_and_steps(objects):
         assert not info["is_success"]
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)
-        assert reward == pytest.approx(-info["distance"])
+        lost = 1 + env.task.max_steps - 1 if info["out_of_bounds"] else 1
+        assert reward == pytest.approx(-info["distance"] * lost)
         assert np.isfinite(reward)
+    env.close()
+
+
+def test_an_object_out_of_the_bin_ends_the_episode_at_the_cost_of_the_steps_left():
+    env = small_env()
+    env.reset(seed=0)
+    env.step(np.r_[0, 0.0, 0.0, -1.0])
+    pos, quat = env._scene.object_pose()
+    env._scene.set_object_pose(np.array([0.45, pos[1], 0.1]), quat)
+    _, reward, terminated, truncated, info = env.step(np.r_[0, 0.0, 0.0, -1.0])
+    assert info["out_of_bounds"] and terminated and not truncated and not info["is_success"]
+    assert info["steps"] == 2
+    assert reward == pytest.approx(-info["distance"] * (1 + env.task.max_steps - 2))
     env.close()
 
 

@@ -59,7 +59,10 @@ class ManipulateEnv(gym.Env):
 
     ## Reward
     Eq. 7: minus the mean distance (m) between corresponding object points at the
-    current and the target pose (over a fixed set of 256 surface points).
+    current and the target pose (over a fixed set of 256 surface points). An object that
+    leaves the bin ends the episode, and that last reward counts its distance once for
+    every step left (``1 + max_steps - steps`` times): with negative rewards an episode
+    that ends for free would teach the agent to throw the object out.
 
     ## Starting State
     Object: a stable non-graspable pose, random yaw and x, y in the bin, settled. Panel
@@ -221,7 +224,12 @@ class ManipulateEnv(gym.Env):
         info = self._info(
             distance, blocked=result.blocked, success=success, out_of_bounds=out_of_bounds
         )
-        return obs, -distance, terminated, truncated, info
+        reward = -distance
+        if out_of_bounds:
+            # Lost: the distance counts for every step left, so that ending the episode
+            # this way never pays (with negative rewards, a free termination would).
+            reward *= 1 + self.task.max_steps - self._steps
+        return obs, reward, terminated, truncated, info
 
     # -- rendering -------------------------------------------------------------------
 
