@@ -194,3 +194,12 @@ def test_sigterm_stops_training_with_a_final_checkpoint(tmp_path):
     steps = json.loads((run / "latest.json").read_text())["steps"]
     assert steps >= 200 and (run / "checkpoints" / f"model_{steps}.zip").is_file()
     assert load_low_level(run).num_timesteps == steps
+
+
+def test_checkpoints_and_evaluations_stay_on_multiples_after_an_odd_resume(tmp_path):
+    from sadem.agents.training import Checkpoint, PeriodicEval
+
+    for callback in (Checkpoint(tmp_path, 100), PeriodicEval(PerPointPushEnv, tmp_path, 100, 1, 0)):
+        callback.num_timesteps = 250  # resumed after a stop at an odd step count
+        callback._on_training_start()
+        assert callback.last == 200

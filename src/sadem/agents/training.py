@@ -206,7 +206,8 @@ class Checkpoint(BaseCallback):
         self.last = 0
 
     def _on_training_start(self) -> None:
-        self.last = self.num_timesteps
+        # Aligned to multiples of `every`, also after a resume at an odd step count.
+        self.last = self.num_timesteps - self.num_timesteps % self.every
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self.last >= self.every:
@@ -231,7 +232,8 @@ class PeriodicEval(BaseCallback):
         self.last = 0
 
     def _on_training_start(self) -> None:
-        self.last = self.num_timesteps
+        # Aligned to multiples of `every`, also after a resume at an odd step count.
+        self.last = self.num_timesteps - self.num_timesteps % self.every
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self.last >= self.every:
