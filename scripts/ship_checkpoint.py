@@ -31,12 +31,7 @@ def main() -> None:
     else:
         ckpt = args.run_dir / "checkpoints" / f"model_{args.steps}.zip"
     model = load_low_level(ckpt)
-    model.trained_on = {
-        "objects": run.objects,
-        "stiffness": run.stiffness,
-        "action_type": run.action_type,
-        "layout": run.layout,
-    }
+    model.trained_on = run.scene()
     PACKAGE_CHECKPOINTS.mkdir(parents=True, exist_ok=True)
     out = PACKAGE_CHECKPOINTS / f"{args.name}.zip"
     tmp = out.with_name(f".{out.stem}.partial.zip")

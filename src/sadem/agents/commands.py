@@ -24,12 +24,7 @@ from sadem.agents.training import (
 
 SHIPPED_LOW_LEVEL = Path(__file__).resolve().parent.parent / "checkpoints" / "low_single.zip"
 # Scene settings of `sadem eval low` when neither the command line nor the checkpoint says.
-EVAL_SCENE_DEFAULTS = {
-    "objects": "single",
-    "stiffness": "mixed",
-    "action_type": "mixed",
-    "layout": "random",
-}
+EVAL_SCENE_DEFAULTS = RunConfig().scene()
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:

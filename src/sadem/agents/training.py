@@ -55,6 +55,15 @@ class RunConfig:
     eval_episodes: int = 20
     env: str = ENV_ID
 
+    def scene(self) -> dict[str, str]:
+        """The scene settings (objects, stiffness, action type, layout) of the run."""
+        return {
+            "objects": self.objects,
+            "stiffness": self.stiffness,
+            "action_type": self.action_type,
+            "layout": self.layout,
+        }
+
 
 def env_factory(run: RunConfig, agent: AgentConfig) -> Callable[[], gym.Env]:
     """A no-argument constructor of one training environment."""
@@ -308,12 +317,7 @@ def train(
         model = make_model(agent, env, seed=run.seed, tensorboard_log=tb)
         done = 0
     # Saved with every checkpoint: `sadem eval low` evaluates on these unless told otherwise.
-    model.trained_on = {
-        "objects": run.objects,
-        "stiffness": run.stiffness,
-        "action_type": run.action_type,
-        "layout": run.layout,
-    }
+    model.trained_on = run.scene()
     stop = StopOnSignal()
     callbacks: list[BaseCallback] = [stop, Checkpoint(run_dir, run.checkpoint_every)]
     if run.eval_every > 0 and run.eval_episodes > 0:
