@@ -4,8 +4,9 @@
 
 Takes the run's latest checkpoint (or ``model_<N>.zip``), records the scene settings it
 was trained on (from the run's config.json) in the model, and saves it as
-``src/sadem/checkpoints/<NAME>.zip``, which `sadem eval low` and `sadem demo` use by
-default (NAME ``low_single``).
+``src/sadem/checkpoints/<NAME>.zip``. With NAME ``low_<set>`` (``low_single``,
+``low_cuboid``), `sadem eval low --objects <set>` and `sadem demo --objects <set>` use it
+by default; sets without their own checkpoint use ``low_single``.
 """
 
 from __future__ import annotations

@@ -36,3 +36,18 @@ def test_eval_low_baseline_cli(tmp_path, capsys, monkeypatch):
     assert printed["episodes"] == 2 and printed["policy"] == "scripted"
     written = list(tmp_path.glob("eval_scripted_single_mixed_mixed_random_s0.json"))
     assert len(written) == 1 and len(json.loads(written[0].read_text())["records"]) == 2
+
+
+def test_shipped_checkpoint_is_chosen_by_object_set(tmp_path, monkeypatch):
+    from sadem.agents import commands
+
+    monkeypatch.setattr(commands, "SHIPPED_CHECKPOINTS", tmp_path)
+    (tmp_path / "low_single.zip").touch()
+    assert commands.shipped_low_level() == tmp_path / "low_single.zip"
+    assert commands.shipped_low_level("cuboid") == tmp_path / "low_single.zip"
+    (tmp_path / "low_cuboid.zip").touch()
+    assert commands.shipped_low_level("cuboid") == tmp_path / "low_cuboid.zip"
+    # Only set names pick a file; an object's name or a path falls back to the single agent.
+    (tmp_path / "low_box.zip").touch()
+    assert commands.shipped_low_level("box") == tmp_path / "low_single.zip"
+    assert commands.shipped_low_level("../low_cuboid") == tmp_path / "low_single.zip"

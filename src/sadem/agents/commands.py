@@ -21,8 +21,9 @@ from sadem.agents.training import (
     load_run_config,
     train,
 )
+from sadem.sim.objects import OBJECT_SETS
 
-SHIPPED_LOW_LEVEL = Path(__file__).resolve().parent.parent / "checkpoints" / "low_single.zip"
+SHIPPED_CHECKPOINTS = Path(__file__).resolve().parent.parent / "checkpoints"
 # Scene settings of `sadem eval low` when neither the command line nor the checkpoint says.
 EVAL_SCENE_DEFAULTS = RunConfig().scene()
 
@@ -63,7 +64,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "are those the checkpoint was trained on (or single / mixed / mixed / random).",
     )
     who = ev.add_mutually_exclusive_group()
-    who.add_argument("--checkpoint", type=Path, default=None, help="model .zip or run directory")
+    who.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="model .zip or run directory (default: the one shipped for --objects)",
+    )
     who.add_argument(
         "--baseline", choices=sorted(BASELINES), help="a reference policy instead of an agent"
     )
@@ -88,6 +94,19 @@ def add_bench_commands(bench_subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--steps", type=int, default=100, help="env steps timed per preset")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=_bench_train)
+
+
+def shipped_low_level(objects: str | None = None) -> Path:
+    """The low-level checkpoint shipped for an object set (``low_<set>.zip``).
+
+    Sets without their own checkpoint (and objects named one by one) get the
+    single-object agent's, ``low_single.zip``. The path may not exist in a bare install.
+    """
+    if objects is not None:
+        own = SHIPPED_CHECKPOINTS / f"low_{objects}.zip"
+        if objects in OBJECT_SETS and own.is_file():
+            return own
+    return SHIPPED_CHECKPOINTS / "low_single.zip"
 
 
 def _positive(name: str, value: int) -> None:
@@ -170,8 +189,9 @@ def _eval_low(args: argparse.Namespace) -> int:
         agent = get_preset(args.preset or "cpu")
         trained_on: dict[str, str] = {}
         out_dir = Path.cwd()
+        source = name
     else:
-        path = args.checkpoint or SHIPPED_LOW_LEVEL
+        path = args.checkpoint or shipped_low_level(args.objects)
         if args.checkpoint is None and not path.is_file():
             raise FileNotFoundError(
                 f"no checkpoint ships in this install ({path}); give --checkpoint PATH"
@@ -188,6 +208,7 @@ def _eval_low(args: argparse.Namespace) -> int:
         name = ckpt.stem
         # Not into an installed package: results of the shipped agent go to the cwd.
         out_dir = ckpt.parent if args.checkpoint is not None else Path.cwd()
+        source = str(path)
     scene = {
         key: getattr(args, key) or trained_on.get(key) or default
         for key, default in EVAL_SCENE_DEFAULTS.items()
@@ -195,7 +216,7 @@ def _eval_low(args: argparse.Namespace) -> int:
     run = RunConfig(preset=agent.name, env=args.env, **scene)
     result = evaluate(model, env_factory(run, agent), args.episodes, args.seed, not args.json)
     result.update(
-        policy=str(args.checkpoint or args.baseline or SHIPPED_LOW_LEVEL),
+        policy=source,
         **scene,
         seed=args.seed,
     )
@@ -248,4 +269,10 @@ def _bench_train(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["add_bench_commands", "add_commands", "load_low_level", "load_run_config"]
+__all__ = [
+    "add_bench_commands",
+    "add_commands",
+    "load_low_level",
+    "load_run_config",
+    "shipped_low_level",
+]

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import sys
 import tempfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -166,15 +167,21 @@ def evaluate(
 
 
 class ProgressBar(BaseCallback):
-    """A tqdm bar over environment steps."""
+    """A tqdm bar over environment steps.
+
+    Redrawn at most every 0.5 s on a terminal and once a minute into a file (a run's log
+    under ``nohup`` would otherwise grow by a line per step).
+    """
 
     def __init__(self, total: int, initial: int = 0) -> None:
         super().__init__()
-        self.bar = tqdm(total=total, initial=initial, desc="train", unit="step")
+        interval = 0.5 if sys.stderr.isatty() else 60.0
+        self.bar = tqdm(
+            total=total, initial=initial, desc="train", unit="step", mininterval=interval
+        )
 
     def _on_step(self) -> bool:
-        self.bar.n = self.num_timesteps
-        self.bar.refresh()
+        self.bar.update(self.num_timesteps - self.bar.n)
         return True
 
     def _on_training_end(self) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sadem.agents.commands import SHIPPED_LOW_LEVEL
+from sadem.agents.commands import shipped_low_level
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -16,7 +16,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "flipped), print one row per episode and write a GIF per episode to the output folder.",
     )
     demo.add_argument(
-        "--checkpoint", type=Path, help="a low-level checkpoint (default: the shipped one)"
+        "--checkpoint",
+        type=Path,
+        help="a low-level checkpoint (default: the one shipped for --objects)",
     )
     demo.add_argument(
         "--scripted", action="store_true", help="use the scripted reference strategies"
@@ -46,7 +48,7 @@ def _policy(args: argparse.Namespace):
 
     if args.scripted:
         return scripted, "scripted reference strategies", {}
-    path = args.checkpoint or SHIPPED_LOW_LEVEL
+    path = args.checkpoint or shipped_low_level(args.objects)
     if args.checkpoint is None and not path.is_file():
         note = "no trained checkpoint ships yet: showing the scripted reference strategies"
         return scripted, note, {}
