@@ -35,7 +35,15 @@ def test_eval_low_baseline_cli(tmp_path, capsys, monkeypatch):
     printed = json.loads(capsys.readouterr().out)
     assert printed["episodes"] == 2 and printed["policy"] == "scripted"
     written = list(tmp_path.glob("eval_scripted_single_mixed_mixed_random_s0.json"))
-    assert len(written) == 1 and len(json.loads(written[0].read_text())["records"]) == 2
+    assert len(written) == 1
+    records = json.loads(written[0].read_text())["records"]
+    assert len(records) == 2
+    # The split rates are those of the records they name.
+    for key, field in (("poke", "action_type"), ("flip", "action_type"), ("rigid", "stiffness")):
+        rows = [r["success"] for r in records if r[field] == key]
+        expected = sum(rows) / len(rows) if rows else None
+        assert printed[f"success_rate_{key}"] == expected
+    assert printed["out_of_bounds"] == sum(r["out_of_bounds"] for r in records)
 
 
 def test_shipped_checkpoint_is_chosen_by_object_set(tmp_path, monkeypatch):

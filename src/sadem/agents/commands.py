@@ -243,8 +243,11 @@ def format_table(result: dict[str, Any]) -> str:
         ("success rate", pct(result["success_rate"])),
         ("success rate (rigid)", pct(result["success_rate_rigid"])),
         ("success rate (soft)", pct(result["success_rate_soft"])),
+        ("success rate (poke)", pct(result.get("success_rate_poke"))),
+        ("success rate (flip)", pct(result.get("success_rate_flip"))),
         ("mean steps", f"{result['mean_steps']:.2f}"),
         ("mean final distance", f"{100 * result['mean_final_distance']:.2f} cm"),
+        ("object lost (episodes)", str(result.get("out_of_bounds", "-"))),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)

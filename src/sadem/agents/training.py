@@ -126,9 +126,10 @@ def evaluate(
 ) -> dict[str, Any]:
     """Deterministic (argmax) episodes; episode ``i`` is reset with seed ``seed + i``.
 
-    Returns ``success_rate``, ``success_rate_rigid``, ``success_rate_soft`` (``None``
-    when no episode had that stiffness), ``episodes``, ``mean_steps``,
-    ``mean_final_distance`` and the per-episode records.
+    Returns ``success_rate``, ``success_rate_rigid`` / ``_soft`` and ``success_rate_poke``
+    / ``_flip`` (``None`` when no episode had that stiffness or action type),
+    ``episodes``, ``mean_steps``, ``mean_final_distance``, ``out_of_bounds`` (episodes
+    that lost the object) and the per-episode records.
     """
     env = make_env()
     records = []
@@ -147,7 +148,9 @@ def evaluate(
                 "steps": steps,
                 "final_distance": float(info.get("distance", float("nan"))),
                 "stiffness": info.get("stiffness"),
+                "action_type": info.get("action_type"),
                 "object": info.get("object"),
+                "out_of_bounds": bool(info.get("out_of_bounds", False)),
             }
         )
     env.close()
@@ -159,9 +162,12 @@ def evaluate(
         "success_rate": rate(records),
         "success_rate_rigid": rate([r for r in records if r["stiffness"] == "rigid"]),
         "success_rate_soft": rate([r for r in records if r["stiffness"] == "soft"]),
+        "success_rate_poke": rate([r for r in records if r["action_type"] == "poke"]),
+        "success_rate_flip": rate([r for r in records if r["action_type"] == "flip"]),
         "episodes": episodes,
         "mean_steps": float(np.mean([r["steps"] for r in records])),
         "mean_final_distance": float(np.mean([r["final_distance"] for r in records])),
+        "out_of_bounds": sum(r["out_of_bounds"] for r in records),
         "records": records,
     }
 
