@@ -44,6 +44,9 @@ def test_eval_low_baseline_cli(tmp_path, capsys, monkeypatch):
         expected = sum(rows) / len(rows) if rows else None
         assert printed[f"success_rate_{key}"] == expected
     assert printed["out_of_bounds"] == sum(r["out_of_bounds"] for r in records)
+    assert printed["upright_rate"] == sum(r["upright"] for r in records) / 2
+    # A success is upright by definition.
+    assert all(r["upright"] for r in records if r["success"])
 
 
 def test_shipped_checkpoint_is_chosen_by_object_set(tmp_path, monkeypatch):

@@ -187,3 +187,21 @@ def test_the_gripper_returns_to_its_reset_pose_unless_adhesive(adhesive):
     at_reset = np.allclose(scene.data.qpos[scene.gripper_qpos], scene.cfg.reset_position, atol=1e-3)
     assert at_reset != adhesive
     env.close()
+
+
+def test_info_says_whether_the_object_stands_upright():
+    env = small_env(stiffness="rigid", action_type="poke")
+    seen = []
+    for seed in range(2):
+        obs, info = env.reset(seed=seed)
+        assert not info["upright"]  # initial poses are non-graspable
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(poke_policy(obs))
+            done = terminated or truncated
+            z_up = env._current_pose().rot[2, 2] >= np.cos(np.deg2rad(20))
+            assert info["upright"] == z_up
+            assert info["upright"] or not info["is_success"]
+            seen.append(info["upright"])
+    assert any(seen)  # the scripted poke stands the rigid box up
+    env.close()

@@ -247,6 +247,7 @@ def format_table(result: dict[str, Any]) -> str:
         ("success rate (flip)", pct(result.get("success_rate_flip"))),
         ("mean steps", f"{result['mean_steps']:.2f}"),
         ("mean final distance", f"{100 * result['mean_final_distance']:.2f} cm"),
+        ("ends upright (on target or not)", pct(result.get("upright_rate"))),
         ("object lost (episodes)", str(result.get("out_of_bounds", "-"))),
     ]
     width = max(len(k) for k, _ in rows)

@@ -129,7 +129,8 @@ def evaluate(
     Returns ``success_rate``, ``success_rate_rigid`` / ``_soft`` and ``success_rate_poke``
     / ``_flip`` (``None`` when no episode had that stiffness or action type),
     ``episodes``, ``mean_steps``, ``mean_final_distance``, ``out_of_bounds`` (episodes
-    that lost the object) and the per-episode records.
+    that lost the object), ``upright_rate`` (episodes that end with the object z up,
+    on target or not) and the per-episode records.
     """
     env = make_env()
     records = []
@@ -151,6 +152,7 @@ def evaluate(
                 "action_type": info.get("action_type"),
                 "object": info.get("object"),
                 "out_of_bounds": bool(info.get("out_of_bounds", False)),
+                "upright": bool(info.get("upright", False)),
             }
         )
     env.close()
@@ -168,6 +170,7 @@ def evaluate(
         "mean_steps": float(np.mean([r["steps"] for r in records])),
         "mean_final_distance": float(np.mean([r["final_distance"] for r in records])),
         "out_of_bounds": sum(r["out_of_bounds"] for r in records),
+        "upright_rate": rate([{"success": r["upright"]} for r in records]),
         "records": records,
     }
 

@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from sadem.sim.cache import SceneCache
 from sadem.sim.episode import EpisodeSampler, Randomization, check_choice, draw
+from sadem.sim.grasp import is_upright
 from sadem.sim.objects import ObjectSpec, resolve_objects
 from sadem.sim.pointcloud import MeshSurfaceSource, PointCloudSource, SurfaceSamples
 from sadem.sim.primitives import PrimitiveConfig, PrimitiveResult, execute
@@ -72,7 +73,11 @@ class ManipulateEnv(gym.Env):
 
     ## Episode End
     Terminated on success (z up within 20 degrees and mean distance < 3 cm) or when the
-    object leaves the bin; truncated after ``max_steps`` (10) steps.
+    object leaves the bin; truncated after ``max_steps`` (10) steps. ``info`` says which:
+    ``is_success``, ``out_of_bounds``, and ``upright`` (z up within 20 degrees, wherever
+    the object stands), with ``distance`` (m), ``stiffness``, ``k_s``, ``action_type``,
+    ``object``, ``steps`` and ``blocked`` (the pre-contact pose was inside an obstacle:
+    no push).
 
     ## Arguments
     * ``objects``: a set name (``single``, ``cuboid``, ``cylinder``, ``train``,
@@ -222,7 +227,11 @@ class ManipulateEnv(gym.Env):
         truncated = not terminated and self._steps >= self.task.max_steps
         obs = self._observe()
         info = self._info(
-            distance, blocked=result.blocked, success=success, out_of_bounds=out_of_bounds
+            distance,
+            blocked=result.blocked,
+            success=success,
+            out_of_bounds=out_of_bounds,
+            upright=is_upright(current.quat, self.task.upright_tol),
         )
         reward = -distance
         if out_of_bounds:
@@ -277,7 +286,12 @@ class ManipulateEnv(gym.Env):
         }
 
     def _info(
-        self, distance: float, blocked: bool, success: bool = False, out_of_bounds: bool = False
+        self,
+        distance: float,
+        blocked: bool,
+        success: bool = False,
+        out_of_bounds: bool = False,
+        upright: bool = False,
     ) -> dict:
         return {
             "is_success": bool(success),
@@ -289,6 +303,7 @@ class ManipulateEnv(gym.Env):
             "steps": self._steps,
             "blocked": bool(blocked),
             "out_of_bounds": bool(out_of_bounds),
+            "upright": bool(upright),
         }
 
     def _parse_action(self, action) -> tuple[int, np.ndarray]:
