@@ -203,3 +203,19 @@ def test_checkpoints_and_evaluations_stay_on_multiples_after_an_odd_resume(tmp_p
         callback.num_timesteps = 250  # resumed after a stop at an odd step count
         callback._on_training_start()
         assert callback.last == 200
+
+
+def test_new_runs_take_learning_rate_and_lambda_overrides(tmp_path):
+    run = tmp_path / "run"
+    common = ["--env", "synthetic", "--n-envs", "1", "--no-progress", "--eval-every", "0"]
+    new = ["--out", str(run), "--total-steps", "20", "--checkpoint-every", "20"]
+    with pytest.raises(ValueError, match="--softmax-lambda must be positive, got -1.0"):
+        run_cli(["train", "low", *new, "--softmax-lambda", "-1", *common])
+    assert not run.exists()
+    args = ["--learning-rate", "3e-4", "--softmax-lambda", "100"]
+    assert run_cli(["train", "low", *new, *args, *common]) == 0
+    agent = json.loads((run / "config.json").read_text())["agent"]
+    assert (agent["learning_rate"], agent["softmax_lambda"]) == (3e-4, 100.0)
+    assert load_low_level(run).policy.softmax_lambda == 100.0
+    with pytest.raises(ValueError, match="--softmax-lambda applies to new runs"):
+        run_cli(["train", "low", "--resume", str(run), "--softmax-lambda", "10", *common])

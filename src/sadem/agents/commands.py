@@ -51,6 +51,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="override the preset's learning rate (new runs only; saved in config.json)",
     )
+    low.add_argument(
+        "--softmax-lambda",
+        type=float,
+        default=None,
+        help="override lambda of the point-selection softmax(lambda q) (new runs only)",
+    )
     low.add_argument("--env", default=ENV_ID, help=argparse.SUPPRESS)
     low.add_argument("--no-progress", action="store_true")
     low.set_defaults(func=_train_low)
@@ -132,22 +138,27 @@ def _train_low(args: argparse.Namespace) -> int:
         env=args.env,
     )
     agent = None
+    overrides = {"learning_rate": args.learning_rate, "softmax_lambda": args.softmax_lambda}
     if args.resume is not None:
         if not args.resume.is_dir():
             raise FileNotFoundError(f"run directory {args.resume} does not exist")
-        if args.learning_rate is not None:
-            raise ValueError(
-                "--learning-rate applies to new runs; a resumed run keeps its config.json"
-            )
+        for flag, value in overrides.items():
+            if value is not None:
+                raise ValueError(
+                    f"--{flag.replace('_', '-')} applies to new runs; a resumed run keeps "
+                    "its config.json"
+                )
         run_dir, resume = args.resume, True
     else:
         if args.out is None:
             raise ValueError("give --out RUN_DIR for a new run, or --resume RUN_DIR")
         run_dir, resume = args.out, False
-        if args.learning_rate is not None:
-            if not args.learning_rate > 0:
-                raise ValueError(f"--learning-rate must be positive, got {args.learning_rate}")
-            agent = get_preset(args.preset, learning_rate=args.learning_rate)
+        given = {k: v for k, v in overrides.items() if v is not None}
+        for flag, value in given.items():
+            if not value > 0:
+                raise ValueError(f"--{flag.replace('_', '-')} must be positive, got {value}")
+        if given:
+            agent = get_preset(args.preset, **given)
     train(run, run_dir, agent=agent, resume=resume, progress=not args.no_progress)
     print(f"run saved in {run_dir}")
     return 0
