@@ -157,8 +157,8 @@ def evaluate(
         )
     env.close()
 
-    def rate(rows: list[dict[str, Any]]) -> float | None:
-        return float(np.mean([r["success"] for r in rows])) if rows else None
+    def rate(rows: list[dict[str, Any]], key: str = "success") -> float | None:
+        return float(np.mean([r[key] for r in rows])) if rows else None
 
     return {
         "success_rate": rate(records),
@@ -170,7 +170,7 @@ def evaluate(
         "mean_steps": float(np.mean([r["steps"] for r in records])),
         "mean_final_distance": float(np.mean([r["final_distance"] for r in records])),
         "out_of_bounds": sum(r["out_of_bounds"] for r in records),
-        "upright_rate": rate([{"success": r["upright"]} for r in records]),
+        "upright_rate": rate(records, "upright"),
         "records": records,
     }
 

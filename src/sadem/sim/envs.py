@@ -197,7 +197,9 @@ class ManipulateEnv(gym.Env):
         self._steps = 0
         obs = self._observe()
         return obs, self._info(
-            mean_distance(self._distance_points, self.initial, self.target), blocked=False
+            mean_distance(self._distance_points, self.initial, self.target),
+            blocked=False,
+            upright=is_upright(self.initial.quat, self.task.upright_tol),
         )
 
     def step(self, action):
@@ -289,9 +291,9 @@ class ManipulateEnv(gym.Env):
         self,
         distance: float,
         blocked: bool,
+        upright: bool,
         success: bool = False,
         out_of_bounds: bool = False,
-        upright: bool = False,
     ) -> dict:
         return {
             "is_success": bool(success),
