@@ -205,3 +205,32 @@ def test_info_says_whether_the_object_stands_upright():
             seen.append(info["upright"])
     assert any(seen)  # the scripted poke stands the rigid box up
     env.close()
+
+
+@pytest.mark.parametrize("adhesive", [False, True])
+def test_restoring_a_snapshot_replays_the_same_steps(adhesive):
+    env = small_env(stiffness="soft", action_type="poke", adhesive=adhesive)
+    obs, _ = env.reset(seed=3)
+    start, *_ = env.step(poke_policy(obs))  # mid-episode: the gripper matters when adhesive
+    snapshot = env.snapshot()
+
+    def two_steps():
+        obs, *_ = env.step(poke_policy(start))
+        return env.step(poke_policy(obs))
+
+    first = two_steps()
+    env.restore(snapshot)
+    again = two_steps()
+    for key in first[0]:
+        np.testing.assert_array_equal(first[0][key], again[0][key])
+    assert first[1:] == again[1:]
+
+    env.restore(snapshot)
+    other = env.step(np.r_[0, 0.0, 0.0, 1.0])
+    assert other[4]["steps"] == snapshot.steps + 1
+    assert not np.array_equal(other[0]["object_points"], first[0]["object_points"])
+
+    env.reset(seed=4)
+    with pytest.raises(ValueError, match="snapshot is from episode 1"):
+        env.restore(snapshot)
+    env.close()

@@ -53,6 +53,16 @@ class AgentPolicy:
             _, q = policy.point_scores(policy.scene(tensors))
         return q[0].cpu().numpy()
 
+    def point_params(self, obs: dict) -> np.ndarray:
+        """``(N_o, P)``: the actor map, the parameters the agent would use at every point."""
+        import torch as th
+
+        policy = self.model.policy
+        tensors, _ = policy.obs_to_tensor(obs)
+        with th.no_grad():
+            params = policy.actor(policy.scene(tensors))
+        return params[0].cpu().numpy()
+
 
 @dataclass(frozen=True)
 class EpisodeRow:

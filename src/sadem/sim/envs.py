@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import gymnasium as gym
 import mujoco
@@ -29,6 +30,23 @@ from sadem.sim.task import (
 N_DISTANCE_POINTS = 256
 WORLD_BOUND = 1.0
 """Observed coordinates are clipped to +-1 m: the bin spans +-0.3 m."""
+
+
+class EnvSnapshot(NamedTuple):
+    """The state of one :class:`ManipulateEnv` episode, from :meth:`ManipulateEnv.snapshot`."""
+
+    episode: int
+    """Which reset it belongs to: only that episode can restore it."""
+    physics: np.ndarray
+    """``mj_getState(..., mjSTATE_INTEGRATION)``: bodies, gripper, mocap, applied forces."""
+    steps: int
+    obs_points: np.ndarray
+    obs_normals: np.ndarray
+    rng_state: dict
+    """The env's ``np_random`` state (it draws the next observation's visible points)."""
+
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 class ManipulateEnv(gym.Env):
@@ -94,7 +112,8 @@ class ManipulateEnv(gym.Env):
 
     ``reset(options=...)`` accepts ``object``, ``stiffness`` (``rigid``/``soft``), ``k_s``,
     ``action_type`` and ``target`` (a :class:`~sadem.sim.task.Pose`, or ``(x, y, yaw)`` for
-    the upright pose there) to pin a scene down.
+    the upright pose there) to pin a scene down. ``snapshot()`` and ``restore(snapshot)``
+    save and return to a state within an episode (e.g. to try several actions from it).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -159,6 +178,7 @@ class ManipulateEnv(gym.Env):
         self._renderer: mujoco.Renderer | None = None
         self._renderer_scene: Scene | None = None
         self._scene: Scene | None = None
+        self._episode = 0
 
     # -- episode ---------------------------------------------------------------------
 
@@ -195,6 +215,7 @@ class ManipulateEnv(gym.Env):
         self.initial = self._current_pose()
         self._env_points, self._env_labels = self.source.env_cloud(panels, rng)
         self._steps = 0
+        self._episode += 1
         obs = self._observe()
         return obs, self._info(
             mean_distance(self._distance_points, self.initial, self.target),
@@ -241,6 +262,42 @@ class ManipulateEnv(gym.Env):
             # this way never pays (with negative rewards, a free termination would).
             reward *= 1 + self.task.max_steps - self._steps
         return obs, reward, terminated, truncated, info
+
+    def snapshot(self) -> EnvSnapshot:
+        """The current state of this episode, for :meth:`restore`."""
+        if self._scene is None:
+            raise RuntimeError("call reset() before snapshot()")
+        m, d = self._scene.model, self._scene.data
+        physics = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
+        mujoco.mj_getState(m, d, physics, STATE_SPEC)
+        return EnvSnapshot(
+            self._episode,
+            physics,
+            self._steps,
+            self._obs_points.copy(),
+            self._obs_normals.copy(),
+            self.np_random.bit_generator.state,
+        )
+
+    def restore(self, snapshot: EnvSnapshot) -> None:
+        """Return to ``snapshot``: the same step then gives the same outcome.
+
+        Raises:
+            ValueError: the snapshot is from another episode (a reset redraws the
+                object, the panels and the physics, which the snapshot does not hold).
+        """
+        if snapshot.episode != self._episode:
+            raise ValueError(
+                f"snapshot is from episode {snapshot.episode}, this env is in episode "
+                f"{self._episode}: a snapshot restores only within its own episode"
+            )
+        m, d = self._scene.model, self._scene.data
+        mujoco.mj_setState(m, d, snapshot.physics, STATE_SPEC)
+        mujoco.mj_forward(m, d)
+        self._steps = snapshot.steps
+        self._obs_points = snapshot.obs_points.copy()
+        self._obs_normals = snapshot.obs_normals.copy()
+        self.np_random.bit_generator.state = snapshot.rng_state
 
     # -- rendering -------------------------------------------------------------------
 
