@@ -219,3 +219,42 @@ def test_new_runs_take_learning_rate_and_lambda_overrides(tmp_path):
     assert load_low_level(run).policy.softmax_lambda == 100.0
     with pytest.raises(ValueError, match="--softmax-lambda applies to new runs"):
         run_cli(["train", "low", "--resume", str(run), "--softmax-lambda", "10", *common])
+
+
+def test_the_update_ratio_is_set_for_new_runs_and_changed_on_resume(tmp_path, monkeypatch):
+    import sadem.agents.training as training
+
+    real_get_preset = training.get_preset
+    monkeypatch.setattr(
+        training, "get_preset", lambda name: real_get_preset(name, learning_starts=10)
+    )
+    run = tmp_path / "run"
+    common = ["--env", "synthetic", "--n-envs", "1", "--no-progress", "--eval-every", "0"]
+    # Only the checkpoint at the end of each run, after its last update.
+    common += ["--checkpoint-every", "1000"]
+    new = ["--out", str(run), "--total-steps", "30"]
+    with pytest.raises(ValueError, match="--critic-updates-per-step must be positive, got 0.0"):
+        run_cli(["train", "low", *new, "--critic-updates-per-step", "0", *common])
+    assert not run.exists()
+    assert run_cli(["train", "low", *new, "--critic-updates-per-step", "1", *common]) == 0
+    config = json.loads((run / "config.json").read_text())
+    agent = config["agent"]
+    assert (agent["critic_updates_per_step"], agent["actor_updates_per_step"]) == (1.0, 0.25)
+    assert "changes" not in config
+    first = load_low_level(run)
+    assert first._n_updates == 30 - 10  # one critic update per step after the warm-up
+
+    resume = ["--resume", str(run), "--total-steps", "50", "--critic-updates-per-step", "4"]
+    assert run_cli(["train", "low", *resume, *common]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["agent"]["critic_updates_per_step"] == 4.0
+    assert config["changes"] == [
+        {"steps": 30, "critic_updates_per_step": 4.0, "actor_updates_per_step": 1.0}
+    ]
+    resumed = load_low_level(run)
+    assert resumed._n_updates - first._n_updates == 4 * (50 - 30)
+    assert resumed.policy_delay == 4  # the actor : critic ratio is kept
+
+    # A later resume keeps the record.
+    assert run_cli(["train", "low", "--resume", str(run), "--total-steps", "55", *common]) == 0
+    assert len(json.loads((run / "config.json").read_text())["changes"]) == 1

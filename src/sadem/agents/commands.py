@@ -57,6 +57,14 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="override lambda of the point-selection softmax(lambda q) (new runs only)",
     )
+    low.add_argument(
+        "--critic-updates-per-step",
+        type=float,
+        default=None,
+        help="gradient updates of the critics per env step (Table 1: 2); the actor follows "
+        "at a quarter of it, as in Table 1. New runs and resumed ones (from the next step "
+        "on, recorded under 'changes' in config.json)",
+    )
     low.add_argument("--env", default=ENV_ID, help=argparse.SUPPRESS)
     low.add_argument("--no-progress", action="store_true")
     low.set_defaults(func=_train_low)
@@ -138,6 +146,9 @@ def _train_low(args: argparse.Namespace) -> int:
         env=args.env,
     )
     agent = None
+    updates = args.critic_updates_per_step
+    if updates is not None and not updates > 0:
+        raise ValueError(f"--critic-updates-per-step must be positive, got {updates}")
     overrides = {"learning_rate": args.learning_rate, "softmax_lambda": args.softmax_lambda}
     if args.resume is not None:
         if not args.resume.is_dir():
@@ -159,7 +170,14 @@ def _train_low(args: argparse.Namespace) -> int:
                 raise ValueError(f"--{flag.replace('_', '-')} must be positive, got {value}")
         if given:
             agent = get_preset(args.preset, **given)
-    train(run, run_dir, agent=agent, resume=resume, progress=not args.no_progress)
+    train(
+        run,
+        run_dir,
+        agent=agent,
+        resume=resume,
+        progress=not args.no_progress,
+        critic_updates_per_step=updates,
+    )
     print(f"run saved in {run_dir}")
     return 0
 

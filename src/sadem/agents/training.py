@@ -299,13 +299,18 @@ def train(
     agent: AgentConfig | None = None,
     resume: bool = False,
     progress: bool = True,
+    critic_updates_per_step: float | None = None,
 ) -> Any:
     """Train (or, with ``resume``, continue) a low-level agent in ``run_dir``.
 
     On resume the run's saved configuration is used; ``run.total_steps`` may extend it.
+    ``critic_updates_per_step`` changes the update ratio of a resumed run from its next
+    step on (the actor follows at the same actor : critic ratio); config.json then holds
+    the new ratio, and its ``changes`` list says at which step it changed.
     """
     from sadem.agents.td3 import HybridTD3
 
+    changes: list[dict[str, Any]] = []
     if resume:
         saved_run, agent = load_run_config(run_dir)
         if run.preset != saved_run.preset:
@@ -313,13 +318,18 @@ def train(
                 f"run {run_dir} was trained with preset {saved_run.preset!r}, not {run.preset!r}"
             )
         run = replace(saved_run, total_steps=max(run.total_steps, saved_run.total_steps))
+        changes = json.loads((run_dir / "config.json").read_text()).get("changes", [])
     else:
         agent = agent or get_preset(run.preset)
         if (run_dir / "config.json").exists():
             raise ValueError(f"{run_dir} already holds a run; use --resume to continue it")
-        run_dir.mkdir(parents=True, exist_ok=True)
-    config = {"run": asdict(run), "agent": agent.to_dict()}
-    atomic_write_text(run_dir / "config.json", json.dumps(config, indent=2))
+        if critic_updates_per_step is not None:
+            ratio = agent.actor_updates_per_step / agent.critic_updates_per_step
+            agent = replace(
+                agent,
+                critic_updates_per_step=critic_updates_per_step,
+                actor_updates_per_step=critic_updates_per_step * ratio,
+            )
 
     env = make_vec(run, agent, seed=run.seed)
     tb = str(run_dir / "tb")
@@ -329,9 +339,31 @@ def train(
         buffer = run_dir / REPLAY_BUFFER
         # Runs from before the compact format hold SB3's pickle.
         model.load_replay_buffer(buffer if buffer.is_file() else run_dir / "replay_buffer.pkl")
+        if (
+            critic_updates_per_step is not None
+            and critic_updates_per_step != model.critic_updates_per_step
+        ):
+            model.set_update_ratio(critic_updates_per_step)
+            agent = replace(
+                agent,
+                critic_updates_per_step=model.critic_updates_per_step,
+                actor_updates_per_step=model.actor_updates_per_step,
+            )
+            changes.append(
+                {
+                    "steps": done,
+                    "critic_updates_per_step": model.critic_updates_per_step,
+                    "actor_updates_per_step": model.actor_updates_per_step,
+                }
+            )
     else:
+        run_dir.mkdir(parents=True, exist_ok=True)
         model = make_model(agent, env, seed=run.seed, tensorboard_log=tb)
         done = 0
+    config: dict[str, Any] = {"run": asdict(run), "agent": agent.to_dict()}
+    if changes:
+        config["changes"] = changes
+    atomic_write_text(run_dir / "config.json", json.dumps(config, indent=2))
     # Saved with every checkpoint: `sadem eval low` evaluates on these unless told otherwise.
     model.trained_on = run.scene()
     stop = StopOnSignal()
