@@ -48,7 +48,10 @@ def main() -> None:
     args = parser.parse_args()
     if args.last < 1 or args.episodes < 1:
         raise SystemExit("--last and --episodes must be >= 1")
-    run, agent = load_run_config(args.run_dir)
+    try:
+        run, agent = load_run_config(args.run_dir)
+    except FileNotFoundError as exc:
+        raise SystemExit(f"error: {exc}") from None
     candidates = checkpoints(args.run_dir)[-args.last :]
     if not candidates:
         raise SystemExit(f"{args.run_dir} has no checkpoints/model_<steps>.zip")
