@@ -1,1 +1,1 @@
-"""sadem.evaluate: learning curves, demos and reports."""
+"""sadem.evaluate: learning curves, demos, reports and the one-step oracle (`oracle.py`)."""
