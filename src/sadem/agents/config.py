@@ -64,6 +64,16 @@ class AgentConfig:
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+    def with_critic_updates(self, critic_updates_per_step: float) -> AgentConfig:
+        """This config at ``critic_updates_per_step``, the actor at the same actor : critic
+        ratio (Table 1's 1 : 4 by default)."""
+        ratio = self.actor_updates_per_step / self.critic_updates_per_step
+        return replace(
+            self,
+            critic_updates_per_step=critic_updates_per_step,
+            actor_updates_per_step=critic_updates_per_step * ratio,
+        )
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> AgentConfig:
         fields = dict(data)

@@ -504,17 +504,6 @@ class HybridTD3(TD3):
         if _init_setup_model:
             self._setup_model()
 
-    def set_update_ratio(self, critic_updates_per_step: float) -> None:
-        """Change the gradient updates per env step, keeping the actor : critic ratio.
-
-        For a resumed run: the networks, optimizers and buffer are unaffected.
-        """
-        if not critic_updates_per_step > 0:
-            raise ValueError(f"critic_updates_per_step must be > 0, got {critic_updates_per_step}")
-        ratio = self.actor_updates_per_step / self.critic_updates_per_step
-        self.critic_updates_per_step = float(critic_updates_per_step)
-        self.actor_updates_per_step = float(critic_updates_per_step) * ratio
-
     def _setup_model(self) -> None:
         kwargs = self.policy_kwargs
         self.replay_buffer_kwargs = {

@@ -324,12 +324,7 @@ def train(
         if (run_dir / "config.json").exists():
             raise ValueError(f"{run_dir} already holds a run; use --resume to continue it")
         if critic_updates_per_step is not None:
-            ratio = agent.actor_updates_per_step / agent.critic_updates_per_step
-            agent = replace(
-                agent,
-                critic_updates_per_step=critic_updates_per_step,
-                actor_updates_per_step=critic_updates_per_step * ratio,
-            )
+            agent = agent.with_critic_updates(critic_updates_per_step)
 
     env = make_vec(run, agent, seed=run.seed)
     tb = str(run_dir / "tb")
@@ -343,12 +338,11 @@ def train(
             critic_updates_per_step is not None
             and critic_updates_per_step != model.critic_updates_per_step
         ):
-            model.set_update_ratio(critic_updates_per_step)
-            agent = replace(
-                agent,
-                critic_updates_per_step=model.critic_updates_per_step,
-                actor_updates_per_step=model.actor_updates_per_step,
-            )
+            # The networks, optimizers and buffer are unaffected; the actor : critic ratio
+            # (and so TD3's policy delay) stays.
+            agent = agent.with_critic_updates(critic_updates_per_step)
+            model.critic_updates_per_step = agent.critic_updates_per_step
+            model.actor_updates_per_step = agent.actor_updates_per_step
             changes.append(
                 {
                     "steps": done,
