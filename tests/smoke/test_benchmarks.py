@@ -1,0 +1,83 @@
+"""Diagnostic benchmark scripts, on a tiny run of the low-level env."""
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sadem.agents.training import RunConfig, train
+
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("runs") / "low"
+    config = RunConfig(total_steps=60, checkpoint_every=60, eval_every=0, layout="fixed")
+    train(config, run, progress=False)
+    return run
+
+
+def load_script(name: str):
+    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_start_distance_is_the_previous_steps_distance(tiny_run):
+    # The probe's "gain" subtracts the distance a step starts from, read off the goal flow
+    # of the observation; the previous step's reward (Eq. 7) is minus that same distance.
+    from sadem.agents.commands import load_low_level
+    from sadem.agents.training import latest_checkpoint
+
+    probe = load_script("critic_capacity")
+    model = load_low_level(latest_checkpoint(tiny_run)[0])
+    buffer = probe.load_buffer(model, tiny_run)
+    n = buffer.pos
+    start = probe.start_distances(buffer, np.arange(n))
+    rewards, dones = buffer.rewards[:n, 0], buffer.dones[:n, 0]
+    same_episode = dones[:-1] == 0
+    assert same_episode.sum() >= 30
+    previous = -rewards[:-1][same_episode]
+    relative = np.abs(start[1:][same_episode] - previous) / previous
+    assert np.median(relative) < 0.15
+
+
+@pytest.mark.parametrize("target", ["reward", "td"])
+def test_critic_capacity_reports_every_backbone_and_head(tiny_run, target):
+    out = subprocess.run(
+        [
+            sys.executable,
+            BENCHMARKS / "critic_capacity.py",
+            tiny_run,
+            "--target",
+            target,
+            "--heads",
+            "8",
+            "16,16",
+            "--backbones",
+            "cpu",
+            "cpu-x2",
+            "--updates",
+            "3",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    result = json.loads(out)
+    assert result["target"] == target
+    with np.load(tiny_run / "replay_buffer.npz") as saved:
+        assert result["transitions"] == int(saved["__meta__"][0]) > 50
+    rows = [(r["backbone"], r["heads"]) for r in result["rows"]]
+    assert rows == [("cpu", [8]), ("cpu", [16, 16]), ("cpu-x2", [8]), ("cpu-x2", [16, 16])]
+    assert all(np.isfinite(r["val_mse"]) for r in result["rows"])
+    assert all(("val_r2_gain" in r) == (target == "reward") for r in result["rows"])
+    wide = result["rows"][2]["parameters"]
+    assert wide > result["rows"][0]["parameters"]
