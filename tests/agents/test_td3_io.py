@@ -258,3 +258,52 @@ def test_the_update_ratio_is_set_for_new_runs_and_changed_on_resume(tmp_path, mo
     # A later resume keeps the record.
     assert run_cli(["train", "low", "--resume", str(run), "--total-steps", "55", *common]) == 0
     assert len(json.loads((run / "config.json").read_text())["changes"]) == 1
+
+
+def test_a_new_run_can_start_from_another_runs_networks(tmp_path):
+    from sadem.agents.training import latest_checkpoint
+
+    common = ["--env", "synthetic", "--n-envs", "1", "--no-progress", "--eval-every", "0"]
+    source = tmp_path / "source"
+    new = ["--total-steps", "20", "--checkpoint-every", "20", "--learning-starts", "10"]
+    assert run_cli(["train", "low", "--out", str(source), *new, *common]) == 0
+    ckpt = latest_checkpoint(source)[0]
+
+    # No update before step 1000: the new run's networks stay those of the checkpoint.
+    run = tmp_path / "run"
+    args = ["--total-steps", "5", "--checkpoint-every", "5", "--learning-starts", "1000"]
+    init = ["--init-from", str(ckpt)]
+    assert run_cli(["train", "low", "--out", str(run), *args, *init, *common]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["init_from"] == {"checkpoint": str(ckpt), "steps": 20}
+    started, original = load_low_level(run), load_low_level(ckpt)
+    assert started.num_timesteps == 5
+    mine, theirs = started.policy.state_dict(), original.policy.state_dict()
+    assert mine.keys() == theirs.keys()
+    assert all(torch.equal(mine[k], theirs[k]) for k in mine)
+    fresh = tmp_path / "fresh"
+    assert run_cli(["train", "low", "--out", str(fresh), *args, *common]) == 0
+    assert "init_from" not in json.loads((fresh / "config.json").read_text())
+    other = load_low_level(fresh).policy.state_dict()
+    assert not all(torch.equal(other[k], theirs[k]) for k in other)
+
+
+def test_bad_init_from_is_a_clean_error_and_writes_nothing(tmp_path):
+    common = ["--env", "synthetic", "--n-envs", "1", "--no-progress", "--eval-every", "0"]
+    run = tmp_path / "run"
+    new = ["--out", str(run), "--total-steps", "5", "--checkpoint-every", "5"]
+    missing = tmp_path / "nope.zip"
+    with pytest.raises(ValueError, match=f"checkpoint {missing} to start from does not exist"):
+        run_cli(["train", "low", *new, "--init-from", str(missing), *common])
+    small = make_model(get_preset("cpu"), make_vec_env(lambda: PerPointPushEnv(16, 16)))
+    small.save(tmp_path / "small.zip")
+    with pytest.raises(ValueError, match="small.zip has observation_space"):
+        run_cli(["train", "low", *new, "--init-from", str(tmp_path / "small.zip"), *common])
+    (tmp_path / "junk.zip").write_text("not a checkpoint")
+    with pytest.raises(ValueError, match="junk.zip is not a sadem low-level checkpoint"):
+        run_cli(["train", "low", *new, "--init-from", str(tmp_path / "junk.zip"), *common])
+    assert not run.exists()
+    assert run_cli(["train", "low", *new, *common]) == 0
+    with pytest.raises(ValueError, match="--init-from applies to new runs"):
+        resume = ["--resume", str(run), "--init-from", str(tmp_path / "small.zip")]
+        run_cli(["train", "low", *resume, *common])

@@ -65,6 +65,21 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "at a quarter of it, as in Table 1. New runs and resumed ones (from the next step "
         "on, recorded under 'changes' in config.json)",
     )
+    low.add_argument(
+        "--learning-starts",
+        type=int,
+        default=None,
+        help="override the preset's uniform-random warm-up steps before the first update "
+        "(Table 1: 10000; new runs only)",
+    )
+    low.add_argument(
+        "--init-from",
+        type=Path,
+        default=None,
+        metavar="CHECKPOINT",
+        help="start the networks from this checkpoint (same preset), e.g. the single-object "
+        "agent for the cuboid set; new runs only, recorded in config.json",
+    )
     low.add_argument("--env", default=ENV_ID, help=argparse.SUPPRESS)
     low.add_argument("--no-progress", action="store_true")
     low.set_defaults(func=_train_low)
@@ -149,8 +164,14 @@ def _train_low(args: argparse.Namespace) -> int:
     updates = args.critic_updates_per_step
     if updates is not None and not updates > 0:
         raise ValueError(f"--critic-updates-per-step must be positive, got {updates}")
-    overrides = {"learning_rate": args.learning_rate, "softmax_lambda": args.softmax_lambda}
+    overrides = {
+        "learning_rate": args.learning_rate,
+        "softmax_lambda": args.softmax_lambda,
+        "learning_starts": args.learning_starts,
+    }
     if args.resume is not None:
+        if args.init_from is not None:
+            raise ValueError("--init-from applies to new runs; a resumed run keeps its networks")
         if not args.resume.is_dir():
             raise FileNotFoundError(f"run directory {args.resume} does not exist")
         for flag, value in overrides.items():
@@ -177,6 +198,7 @@ def _train_low(args: argparse.Namespace) -> int:
         resume=resume,
         progress=not args.no_progress,
         critic_updates_per_step=updates,
+        init_from=args.init_from,
     )
     print(f"run saved in {run_dir}")
     return 0

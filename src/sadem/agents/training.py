@@ -293,6 +293,42 @@ def latest_checkpoint(run_dir: Path) -> tuple[Path, int]:
     return run_dir / data["model"], int(data["steps"])
 
 
+def load_networks(model: Any, checkpoint: Path) -> dict[str, Any]:
+    """Copy the networks of ``checkpoint`` into ``model`` (same preset and spaces).
+
+    Returns ``{"checkpoint": path, "steps": its step count}``. A missing file, another
+    preset, other observation or action spaces, or other network sizes raise ValueError
+    naming the checkpoint, and ``model`` is left as it was.
+    """
+    from sadem.agents.td3 import HybridTD3
+
+    checkpoint = Path(checkpoint)
+    if not checkpoint.is_file():
+        raise ValueError(f"checkpoint {checkpoint} to start from does not exist")
+    try:
+        source = HybridTD3.load(checkpoint, device="cpu")
+    except (KeyError, ValueError, OSError) as err:
+        raise ValueError(f"{checkpoint} is not a sadem low-level checkpoint: {err}") from err
+    preset = getattr(source, "preset", None)
+    if preset != model.preset:
+        raise ValueError(
+            f"checkpoint {checkpoint} was trained with preset {preset!r}, not {model.preset!r}"
+        )
+    for name in ("observation_space", "action_space"):
+        if getattr(source, name) != getattr(model, name):
+            raise ValueError(
+                f"checkpoint {checkpoint} has {name} {getattr(source, name)}, this run "
+                f"{getattr(model, name)}"
+            )
+    state = source.policy.state_dict()
+    mine = model.policy.state_dict()
+    shapes = {k: tuple(v.shape) for k, v in state.items()}
+    if shapes != {k: tuple(v.shape) for k, v in mine.items()}:
+        raise ValueError(f"checkpoint {checkpoint} has other network sizes than this run")
+    model.policy.load_state_dict(state)
+    return {"checkpoint": str(checkpoint), "steps": int(source.num_timesteps)}
+
+
 def train(
     run: RunConfig,
     run_dir: Path,
@@ -300,6 +336,7 @@ def train(
     resume: bool = False,
     progress: bool = True,
     critic_updates_per_step: float | None = None,
+    init_from: Path | None = None,
 ) -> Any:
     """Train (or, with ``resume``, continue) a low-level agent in ``run_dir``.
 
@@ -307,10 +344,18 @@ def train(
     ``critic_updates_per_step`` changes the update ratio of a resumed run from its next
     step on (the actor follows at the same actor : critic ratio); config.json then holds
     the new ratio, and its ``changes`` list says at which step it changed.
+
+    ``init_from`` (new runs only): a checkpoint whose networks (actors, critics and their
+    targets) the run starts from, e.g. the single-object agent for the cuboid set. The
+    optimizers, the replay buffer and the step count start afresh; config.json records
+    the checkpoint and its step count under ``init_from``.
     """
     from sadem.agents.td3 import HybridTD3
 
     changes: list[dict[str, Any]] = []
+    init: dict[str, Any] | None = None
+    if resume and init_from is not None:
+        raise ValueError("init_from applies to new runs; a resumed run keeps its networks")
     if resume:
         saved_run, agent = load_run_config(run_dir)
         if run.preset != saved_run.preset:
@@ -351,12 +396,15 @@ def train(
                 }
             )
     else:
-        run_dir.mkdir(parents=True, exist_ok=True)
         model = make_model(agent, env, seed=run.seed, tensorboard_log=tb)
+        init = None if init_from is None else load_networks(model, init_from)
+        run_dir.mkdir(parents=True, exist_ok=True)
         done = 0
     config: dict[str, Any] = {"run": asdict(run), "agent": agent.to_dict()}
     if changes:
         config["changes"] = changes
+    if init is not None:
+        config["init_from"] = init
     atomic_write_text(run_dir / "config.json", json.dumps(config, indent=2))
     # Saved with every checkpoint: `sadem eval low` evaluates on these unless told otherwise.
     model.trained_on = run.scene()
