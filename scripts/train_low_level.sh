@@ -13,20 +13,34 @@
 # Learning rate 3e-4 instead of Table 1's 1e-4: the `cpu` preset's networks are 60x
 # smaller than the paper's, and the runs must make progress within a few CPU sessions.
 #
+# cuboid-from-single: the cuboid set again, its networks started from the single-object
+# run's 300 000-step checkpoint (a curriculum; the cuboid run from scratch stayed at
+# 2-9 % on validation from 40 k to 190 k steps), 2000 warm-up steps, 0.5 + 0.125 throughout.
+#
 #   bash scripts/train_low_level.sh single   # (i) the rectangular box, mixed stiffness and action types
 #   bash scripts/train_low_level.sh cuboid   # (ii) the approximate-cuboid set
+#   bash scripts/train_low_level.sh cuboid-from-single   # (ii) from (i)'s 300 k checkpoint
 set -euo pipefail
-set_name="${1:?usage: train_low_level.sh single|cuboid [RUNS_DIR]}"
+set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single [RUNS_DIR]}"
 runs="${2:-runs}"
 case "$set_name" in
-    single) steps=500000; switch=127362 ;;
-    cuboid) steps=1000000; switch=94193 ;;
-    *) echo "unknown set '$set_name': use single or cuboid" >&2; exit 2 ;;
+    single) objects=single; steps=500000; switch=127362 ;;
+    cuboid) objects=cuboid; steps=1000000; switch=94193 ;;
+    cuboid-from-single) objects=cuboid; steps=1000000; switch=0 ;;
+    *) echo "unknown set '$set_name': use single, cuboid or cuboid-from-single" >&2; exit 2 ;;
 esac
-run_dir="$runs/low_${set_name}"
-common=(--preset cpu --objects "$set_name" --stiffness mixed --action-type mixed
+run_dir="$runs/low_${set_name//-/_}"
+common=(--preset cpu --objects "$objects" --stiffness mixed --action-type mixed
     --layout fixed --seed 0 --n-envs 1 --checkpoint-every 5000 --eval-every 10000
     --eval-episodes 50)
+
+if [ "$set_name" = cuboid-from-single ] && [ ! -f "$run_dir/latest.json" ]; then
+    init="$runs/low_single/checkpoints/model_300000.zip"
+    [ -f "$init" ] || { echo "$init missing: train the single set to 300 000 steps first" >&2; exit 2; }
+    exec sadem train low "${common[@]}" --out "$run_dir" --learning-rate 3e-4 \
+        --learning-starts 2000 --init-from "$init" --total-steps "$steps" \
+        --critic-updates-per-step 0.5
+fi
 
 done_steps() {
     python -c 'import json, sys; print(json.load(open(sys.argv[1]))["steps"])' "$run_dir/latest.json"
