@@ -4,10 +4,11 @@
         [--target reward|td] [--updates 6000] [--json]
 
 The run's replay buffer (``RUN_DIR/replay_buffer.npz``) is split 90 / 10 by transition.
-A fresh twin critic of each backbone x head size is regressed, by Adam at the run's
-batch size and learning rate, onto a fixed target of every transition:
+A fresh twin critic of each backbone x head size is regressed, by Adam at the runs' batch
+size and learning rate (64, 3e-4), onto a fixed target of every transition:
 
-* ``reward``: the immediate reward r(s, a) (Sec. IV-C's continuous reward);
+* ``reward``: the immediate reward r(s, a) (Eq. 7: minus the mean point distance to the
+  target after the step);
 * ``td``: r + gamma (1 - done) E_softmax[min Q'(s', pi'(s'))], with the run's latest
   target networks held fixed (one policy-evaluation step, no bootstrapping drift).
 
