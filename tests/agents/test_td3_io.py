@@ -1,6 +1,7 @@
 """HybridTD3 save/load, seeding, and the train/eval command line (synthetic env)."""
 
 import json
+import zipfile
 
 import numpy as np
 import pytest
@@ -162,8 +163,14 @@ def test_train_resume_and_eval_cli(tmp_path, capsys, monkeypatch):
         run_cli(["eval", "low", "--checkpoint", str(tmp_path / "nope.zip")])
     bogus = tmp_path / "bogus.zip"
     bogus.write_text("not a model")
-    with pytest.raises(ValueError, match="not a Stable-Baselines3 checkpoint"):
+    with pytest.raises(ValueError, match="bogus.zip is not a sadem low-level checkpoint"):
         run_cli(["eval", "low", "--checkpoint", str(bogus)])
+    damaged = tmp_path / "damaged.zip"
+    with zipfile.ZipFile(run / "checkpoints" / "model_30.zip") as src:
+        with zipfile.ZipFile(damaged, "w") as dst:
+            dst.writestr("data", src.read("data"))
+    with pytest.raises(ValueError, match="damaged.zip is a damaged sadem low-level checkpoint"):
+        run_cli(["eval", "low", "--checkpoint", str(damaged)])
 
 
 def test_sigterm_stops_training_with_a_final_checkpoint(tmp_path):

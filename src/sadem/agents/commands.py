@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +17,7 @@ from sadem.agents.training import (
     env_factory,
     evaluate,
     latest_checkpoint,
+    load_checkpoint,
     load_run_config,
     train,
 )
@@ -214,22 +214,9 @@ def _resolve_checkpoint(path: str | Path) -> Path:
 
 
 def load_low_level(path: str | Path, preset: str | None = None) -> Any:
-    """Load a low-level checkpoint; a wrong preset or a foreign file raises ValueError."""
-    from sadem.agents.td3 import HybridTD3
-
-    ckpt = _resolve_checkpoint(path)
-    if not zipfile.is_zipfile(ckpt):
-        raise ValueError(f"{ckpt} is not a Stable-Baselines3 checkpoint (not a zip file)")
-    with zipfile.ZipFile(ckpt) as zf:
-        data = json.loads(zf.read("data")) if "data" in zf.namelist() else {}
-    policy_class = data.get("policy_class", {}).get(":serialized:", "")
-    if "preset" not in data or not policy_class:
-        raise ValueError(f"{ckpt} is not a sadem low-level (HybridTD3) checkpoint")
-    if preset is not None and data["preset"] != preset:
-        raise ValueError(
-            f"checkpoint {ckpt} was trained with preset {data['preset']!r}, not {preset!r}"
-        )
-    return HybridTD3.load(ckpt, device="cpu")
+    """Load a low-level checkpoint (a file or a run directory's latest); a wrong preset or
+    a foreign file raises ValueError."""
+    return load_checkpoint(_resolve_checkpoint(path), preset)
 
 
 def _eval_low(args: argparse.Namespace) -> int:

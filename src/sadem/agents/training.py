@@ -293,6 +293,34 @@ def latest_checkpoint(run_dir: Path) -> tuple[Path, int]:
     return run_dir / data["model"], int(data["steps"])
 
 
+def load_checkpoint(checkpoint: Path, preset: str | None = None) -> Any:
+    """Load a sadem low-level checkpoint file; with ``preset``, it must have been trained
+    with that preset. A foreign file or another preset raises ValueError naming the file."""
+    import zipfile
+
+    from sadem.agents.td3 import HybridTD3
+
+    if not zipfile.is_zipfile(checkpoint):
+        raise ValueError(f"{checkpoint} is not a sadem low-level checkpoint (not a zip file)")
+    try:
+        with zipfile.ZipFile(checkpoint) as zf:
+            data = json.loads(zf.read("data")) if "data" in zf.namelist() else {}
+    except (zipfile.BadZipFile, ValueError) as err:
+        raise ValueError(f"{checkpoint} is not a sadem low-level checkpoint: {err}") from err
+    if "preset" not in data or not data.get("policy_class", {}).get(":serialized:"):
+        raise ValueError(
+            f"{checkpoint} is not a sadem low-level checkpoint (no HybridTD3 preset or policy)"
+        )
+    if preset is not None and data["preset"] != preset:
+        raise ValueError(
+            f"checkpoint {checkpoint} was trained with preset {data['preset']!r}, not {preset!r}"
+        )
+    try:
+        return HybridTD3.load(checkpoint, device="cpu")
+    except (KeyError, OSError, RuntimeError, zipfile.BadZipFile) as err:
+        raise ValueError(f"{checkpoint} is a damaged sadem low-level checkpoint: {err}") from err
+
+
 def load_networks(model: Any, checkpoint: Path) -> dict[str, Any]:
     """Copy the networks of ``checkpoint`` into ``model`` (same preset and spaces).
 
@@ -300,20 +328,10 @@ def load_networks(model: Any, checkpoint: Path) -> dict[str, Any]:
     preset, other observation or action spaces, or other network sizes raise ValueError
     naming the checkpoint, and ``model`` is left as it was.
     """
-    from sadem.agents.td3 import HybridTD3
-
     checkpoint = Path(checkpoint)
     if not checkpoint.is_file():
         raise ValueError(f"checkpoint {checkpoint} to start from does not exist")
-    try:
-        source = HybridTD3.load(checkpoint, device="cpu")
-    except (KeyError, ValueError, OSError) as err:
-        raise ValueError(f"{checkpoint} is not a sadem low-level checkpoint: {err}") from err
-    preset = getattr(source, "preset", None)
-    if preset != model.preset:
-        raise ValueError(
-            f"checkpoint {checkpoint} was trained with preset {preset!r}, not {model.preset!r}"
-        )
+    source = load_checkpoint(checkpoint, model.preset)
     for name in ("observation_space", "action_space"):
         if getattr(source, name) != getattr(model, name):
             raise ValueError(
