@@ -20,6 +20,7 @@ import os
 import signal
 import sys
 import tempfile
+import zipfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -296,8 +297,6 @@ def latest_checkpoint(run_dir: Path) -> tuple[Path, int]:
 def load_checkpoint(checkpoint: Path, preset: str | None = None) -> Any:
     """Load a sadem low-level checkpoint file; with ``preset``, it must have been trained
     with that preset. A foreign file or another preset raises ValueError naming the file."""
-    import zipfile
-
     from sadem.agents.td3 import HybridTD3
 
     if not zipfile.is_zipfile(checkpoint):
