@@ -1,9 +1,10 @@
 """The ``sadem`` command: argument parsing only.
 
-One module per verb (``physics``, ``train``, ``eval``, ``demo``, ``success_map``,
-``plot``, ``bench``), each with ``add_commands(subparsers)``; a command's handler imports
-what it runs, so ``sadem --help`` loads no simulator or network code. Nothing in the
-package imports ``sadem.cli``.
+One module per verb (``objects``, ``physics``, ``train``, ``eval``, ``demo``, ``demos``,
+``success_map``, ``plot``, ``report``, ``real``, ``bench``), each with
+``add_commands(subparsers)``; a command's handler imports what it runs, so ``sadem
+--help`` loads no simulator or network code. Nothing in the package imports
+``sadem.cli``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ COMMAND_MODULES = (
     "sadem.cli.success_map",
     "sadem.cli.plot",
     "sadem.cli.report",
+    "sadem.cli.real",
     "sadem.cli.bench",
 )
 

@@ -46,6 +46,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     low.add_argument(
         "--video-episodes", type=positive_int, default=4, help="how many episodes --video films"
     )
+    low.add_argument(
+        "--clouds",
+        default="mesh",
+        choices=("mesh", "twin"),
+        help="observations: mesh (surface samples at the true pose) | twin (the real rig's "
+        "simulated cameras, fused and segmented, indexed through ICP tracking)",
+    )
     low.add_argument("--json", action="store_true", help="print one JSON object")
     low.add_argument("--env", default=None, help=argparse.SUPPRESS)
     low.set_defaults(func=_eval_low)
@@ -152,13 +159,22 @@ def _eval_low(args: argparse.Namespace) -> int:
     scene = {k: getattr(args, k) or trained_on.get(k) or defaults[k] for k in SCENE_FLAGS}
     run = RunConfig(preset=agent.name, env=args.env or MANIPULATE, **scene)
     env = env_factory(run, agent)()
+    twin = None
     try:
+        if args.clouds == "twin":
+            from sadem.real.source import attach_twin
+
+            twin = attach_twin(env, seed=args.seed, tracked=True)
         result = evaluate(policy, env, args.episodes, args.seed, progress=not args.json)
         if args.video is not None:
             films = _film(env, policy, args, min(args.video_episodes, args.episodes))
     finally:
+        if twin is not None:
+            twin.close()
         env.close()
-    result.update(policy=source, **scene, seed=args.seed)
+    result.update(policy=source, **scene, seed=args.seed, clouds=args.clouds)
+    if twin is not None:
+        result.update(_tracking(twin))
     if args.out is not None:
         atomic_write_text(args.out, json.dumps(result, indent=2))
     summary = {k: v for k, v in result.items() if k != "records"}
@@ -171,6 +187,22 @@ def _eval_low(args: argparse.Namespace) -> int:
         if args.video is not None:
             print(f"videos: {', '.join(films)}")
     return 0
+
+
+def _tracking(source) -> dict[str, float | int]:
+    """ICP pose errors over every observation of a tracked twin (median, 90th percentile)."""
+    import numpy as np
+
+    errors = np.array(source.errors)
+    return {
+        "icp_error_mm": float(np.median(errors[:, 0])),
+        "icp_error_mm_p90": float(np.quantile(errors[:, 0], 0.9)),
+        "icp_error_deg": float(np.median(errors[:, 1])),
+        "icp_error_deg_p90": float(np.quantile(errors[:, 1], 0.9)),
+        "icp_relocations": int(source.relocations),
+        "lost_views": int(source.lost_views),
+        "observations": len(errors),
+    }
 
 
 def _film(env, policy, args: argparse.Namespace, episodes: int) -> list[str]:

@@ -732,6 +732,71 @@ class AzureKinectRig:
         self.close()
 
 
+def kinect_calibration(
+    serials: Mapping[str, str],
+    extrinsics: str | os.PathLike,
+    pyk4a: Any = None,
+) -> Calibration:
+    """A calibration of connected Azure Kinects: each device's factory depth intrinsics
+    (NFOV 2x2 binned, read through ``pyk4a``) with the camera poses of ``extrinsics``.
+
+    ``serials`` maps each camera name to its device serial number, in capture order (the
+    first is the sync master). ``extrinsics``: a JSON file mapping the same names to a
+    4 x 4 ``world_from_camera`` (metres), measured with a marker board: a ChArUco board
+    flat on the bin floor, its origin at the floor's centre and its x axis along the
+    bin's +x, seen by every camera; each camera's board pose from its infrared image
+    (e.g. OpenCV's ``estimatePoseCharucoBoard`` on the factory intrinsics), inverted.
+    ``pyk4a``: the module (a fake in tests); imported when ``None``.
+
+    Raises:
+        ValueError: a camera without a pose or a device, or a pose that is not rigid.
+    """
+    pyk4a = pyk4a if pyk4a is not None else _import_pyk4a()
+    try:
+        poses = json.loads(Path(extrinsics).read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"extrinsics file {str(extrinsics)!r} is not valid JSON: {exc}") from exc
+    if not isinstance(poses, Mapping):
+        raise ValueError(f"extrinsics file {str(extrinsics)!r} must map camera names to 4x4 poses")
+    missing = [name for name in serials if name not in poses]
+    if missing:
+        raise ValueError(f"extrinsics file {str(extrinsics)!r} has no pose for {missing}")
+    by_serial = {}
+    for device_id in range(pyk4a.connected_device_count()):
+        device = pyk4a.PyK4A(device_id=device_id)
+        device.open()
+        by_serial[device.serial] = device_id
+        device.close()
+    width, height = NFOV_BINNED[:2]
+    cameras = []
+    for name, serial in serials.items():
+        if serial not in by_serial:
+            raise ValueError(
+                f"camera {name!r}: no connected Azure Kinect has serial {serial!r} "
+                f"(connected: {sorted(by_serial)})"
+            )
+        config = pyk4a.Config(depth_mode=pyk4a.DepthMode.NFOV_2X2BINNED)
+        device = pyk4a.PyK4A(config=config, device_id=by_serial[serial])
+        device.open()
+        try:
+            k = np.asarray(device.calibration.get_camera_matrix(pyk4a.CalibrationType.DEPTH))
+        finally:
+            device.close()
+        cameras.append(
+            CameraCalibration(
+                name=name,
+                width=width,
+                height=height,
+                fx=float(k[0, 0]),
+                fy=float(k[1, 1]),
+                cx=float(k[0, 2]),
+                cy=float(k[1, 2]),
+                world_from_camera=poses[name],
+            )
+        )
+    return Calibration(tuple(cameras))
+
+
 def _import_pyk4a():
     try:
         import pyk4a

@@ -558,10 +558,14 @@ class URRobot(_CheckedRobot):
     ) -> MotionReport:
         plan = plan_push(contact, normal, direction, cfg)
         check_waypoints(plan, self.limits)
-        # The force-torque sensor drifts; zero it while the tool touches nothing.
+        self.zero_force_sensor()
+        return self.follow(plan)
+
+    def zero_force_sensor(self) -> None:
+        """Zero the force-torque sensor, which drifts; call it while the tool touches
+        nothing (a no-op for a dry run and for controllers without ``zeroFtSensor``)."""
         if not self.dry_run and hasattr(self._control, "zeroFtSensor"):
             self._control.zeroFtSensor()
-        return self.follow(plan)
 
     def stop(self) -> None:
         if not self.dry_run:
@@ -723,12 +727,19 @@ class SimRobot(_CheckedRobot):
         self._mink = mink
 
         check_waypoints([Waypoint(self.home_position, travel_speed, "home")], limits)
-        q = self._solve(np.array(HOME_JOINTS), self.home_position, iterations=200)
-        if q is None:
+        self._home = self._solve(np.array(HOME_JOINTS), self.home_position, iterations=200)
+        if self._home is None:
             raise UnreachableError(f"home position {self.home_position} m is out of reach")
-        self.data.qpos[self._qpos] = q
-        self.data.ctrl[self._act] = q
-        mujoco.mj_forward(m, self.data)
+        self.reset()
+
+    def reset(self) -> None:
+        """Put the arm at rest at its home joints at once (a simulator's privilege), the
+        rest of the world untouched; kinematics computed."""
+        d = self.data
+        d.qpos[self._qpos] = self._home
+        d.qvel[self._qvel] = 0.0
+        d.ctrl[self._act] = self._home
+        mujoco.mj_forward(self.model, d)
 
     @property
     def tick(self) -> float:

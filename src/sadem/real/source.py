@@ -32,17 +32,28 @@ as the env's ``source``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sadem.core.geometry import Pose, axis_angle, mat_to_quat
 from sadem.core.types import PLANE, WALL
 from sadem.envs.manipulate import ManipulateEnv
 from sadem.real.cameras import KINECT_NOISE, CameraRig, KinectNoise, SimRig
-from sadem.real.perception import FusedCloud, PerceptionConfig, perceive
-from sadem.sim.perception import SurfaceSamples
+from sadem.real.localization import follow, symmetric_angle, symmetries
+from sadem.real.perception import (
+    FusedCloud,
+    IcpTracker,
+    PerceptionConfig,
+    PerceptionError,
+    perceive,
+)
+from sadem.sim.objects import ObjectSpec
+from sadem.sim.perception import CAMERAS, SurfaceSamples
 from sadem.sim.scene import Panel, Scene
 
-__all__ = ["FusedCloudSource", "attach_twin"]
+__all__ = ["FusedCloudSource", "TrackedCloudSource", "attach_twin"]
 
 
 class FusedCloudSource:
@@ -126,17 +137,112 @@ class FusedCloudSource:
         self.rig.close()
 
 
+class TrackedCloudSource(FusedCloudSource):
+    """A :class:`FusedCloudSource` whose points are indexed through the ICP pose, not the
+    true one: what a robot observes. The tracker starts each episode (the env asks for
+    its env cloud once, at reset) ``start_shift`` m and ``start_angle`` degrees off the
+    true pose, in a random direction and about a random axis, and then follows the
+    object by ICP from the last pose alone; where that fits less than
+    ``relocate_fitness`` (a push can turn the object by 90 degrees), it relocates
+    globally (:func:`~sadem.real.localization.locate` over the stable poses of
+    ``current_object()``, the object in the bin, with the labelling nearest the last
+    pose). ``errors`` collects, per observation, the position error (mm) and the
+    orientation error up to the object's symmetries (degrees) against the truth that
+    the env passes. A capture with no object in view (it left the bin, or lies flat
+    against a panel) within an episode reuses the last one, counted in ``lost_views``.
+    """
+
+    def __init__(
+        self,
+        rig: CameraRig,
+        current_object: Callable[[], ObjectSpec],
+        *,
+        start_shift: float = 0.02,
+        start_angle: float = 10.0,
+        relocate_fitness: float = 0.9,
+        seed: int = 0,
+        **kwargs: object,
+    ):
+        super().__init__(rig, **kwargs)
+        self.current_object = current_object
+        self.start_shift = start_shift
+        self.start_angle = start_angle
+        self.relocate_fitness = relocate_fitness
+        self.rng = np.random.default_rng(seed)
+        self.errors: list[tuple[float, float]] = []
+        self.relocations = 0
+        self.lost_views = 0
+        self._tracker: IcpTracker | None = None
+        self._fresh = True
+
+    def env_cloud(
+        self, panels: tuple[Panel, ...], rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
+        self._fresh = True
+        return super().env_cloud(panels, rng)
+
+    def object_cloud(
+        self, samples: SurfaceSamples, pos: np.ndarray, rot: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As :meth:`FusedCloudSource.object_cloud`, indexed through the ICP pose;
+        ``(pos, rot)`` (the truth) only starts the tracker and scores it.
+
+        Raises:
+            PerceptionError: no object in the capture.
+            IcpDivergedError: neither tracking nor relocating fits the cloud.
+        """
+        try:
+            cloud = self.perceive()
+        except PerceptionError:
+            if self._fresh or self.last is None:
+                raise
+            # The object left the cameras' view (pushed out of the bin, or flat against
+            # a panel): the robot keeps what it saw last.
+            self.lost_views += 1
+            cloud = self.last
+        truth = Pose(np.asarray(pos, dtype=np.float64), mat_to_quat(np.asarray(rot)))
+        if self._fresh:
+            self._object = self.current_object()
+            self._symmetries = symmetries(self._object)
+            self._tracker = IcpTracker(samples, cameras=np.asarray(CAMERAS))
+            direction = self.rng.normal(size=3)
+            shift = direction * self.start_shift / np.linalg.norm(direction)
+            turn = axis_angle(self.rng.normal(size=3), np.deg2rad(self.start_angle))
+            self._tracker.reset(truth.pos + shift, mat_to_quat(turn @ truth.rot))
+            self._fresh = False
+        pose = self._track(cloud)
+        self.errors.append(
+            (
+                float(1e3 * np.linalg.norm(pose.pos - truth.pos)),
+                float(np.rad2deg(symmetric_angle(pose, truth, self._symmetries))),
+            )
+        )
+        m, n = len(cloud.object_points), self.n_object_points
+        pick = rng.choice(m, size=n, replace=m < n)
+        points = cloud.object_points[pick].astype(np.float64)
+        normals = cloud.object_normals[pick].astype(np.float64)
+        local = (points - pose.pos) @ pose.rot
+        _, idx = cKDTree(samples.points).query(local)
+        return idx.astype(np.int64), points, normals
+
+    def _track(self, cloud: FusedCloud) -> Pose:
+        pose, relocated = follow(self._tracker, cloud, self._object, self.relocate_fitness)
+        self.relocations += int(relocated)
+        return pose
+
+
 def attach_twin(
     env: ManipulateEnv,
     noise: KinectNoise | None = KINECT_NOISE,
     seed: int = 0,
     config: PerceptionConfig | None = None,
+    tracked: bool = False,
 ) -> FusedCloudSource:
     """Make ``env`` observe through the simulated camera rig: a :class:`SimRig` that
     renders the env's current scene (whichever object and scale its episode drew),
-    wrapped in a :class:`FusedCloudSource` of the env's cloud sizes, installed as
-    ``env.source`` and returned. Close it when done (``source.close()``: the rig holds
-    OpenGL contexts).
+    wrapped in a :class:`FusedCloudSource` of the env's cloud sizes (with ``tracked``, a
+    :class:`TrackedCloudSource`: indexed through ICP), installed as ``env.source`` and
+    returned. Close it when done (``source.close()``: the rig holds OpenGL contexts).
     """
     base = env.unwrapped
 
@@ -145,12 +251,18 @@ def attach_twin(
             raise RuntimeError("the twin renders the env's scene: reset the env first")
         return base._scene
 
-    source = FusedCloudSource(
-        SimRig(current_scene, noise=noise, seed=seed),
-        n_object_points=base.n_object_points,
-        n_env_points=base.n_env_points,
-        wall_fraction=getattr(base.source, "wall_fraction", 0.3),
-        config=config,
-    )
+    rig = SimRig(current_scene, noise=noise, seed=seed)
+    sizes = {
+        "n_object_points": base.n_object_points,
+        "n_env_points": base.n_env_points,
+        "wall_fraction": getattr(base.source, "wall_fraction", 0.3),
+        "config": config,
+    }
+    if tracked:
+        source: FusedCloudSource = TrackedCloudSource(
+            rig, lambda: base._obj_scaled, seed=seed, **sizes
+        )
+    else:
+        source = FusedCloudSource(rig, **sizes)
     base.source = source
     return source

@@ -59,6 +59,7 @@ __all__ = [
     "dent_depths",
     "estimate_stiffness",
     "probe",
+    "stiffness_from_compressions",
 ]
 
 _FIT_ITERATIONS = 3
@@ -363,8 +364,17 @@ def estimate_stiffness(
     ``delta_t`` from :func:`dent_depths` (``dent_radius``: the probe model's, known to
     the robot).
     """
+    return stiffness_from_compressions(forces, dent_depths(clouds, dent_radius))
+
+
+def stiffness_from_compressions(forces: np.ndarray, depths: np.ndarray) -> float:
+    """``k_s`` (N/m) from press forces ``(T,)`` and compressions ``(T,)`` (m): least
+    squares of ``delta_t = F_t / k_s`` through the origin; ``inf`` when the compliance
+    is below :data:`RIGID_COMPLIANCE`. A robot that measures its fingertip's travel
+    gives the compressions directly; :func:`estimate_stiffness` reads them off the
+    contact clouds."""
     forces = np.asarray(forces, dtype=np.float64)
-    depths = dent_depths(clouds, dent_radius)
+    depths = np.asarray(depths, dtype=np.float64)
     if forces.shape != depths.shape:
         raise ValueError(f"forces must have shape {depths.shape}, got {forces.shape}")
     denom = float(forces @ forces)

@@ -1,0 +1,710 @@
+"""The paper's real pipeline (Sec. V-C) over the real parts: probe, decide, manipulate.
+
+One episode on a :class:`Cell` (the twin, :class:`TwinCell`, or hardware,
+:class:`HardwareCell`: a camera rig, an arm and the bin's known panels):
+
+1. **Stage.** The twin puts the object in a random stable pose that is not graspable,
+   inside the bin's panels, rigid or soft (``k_s`` drawn as in training); on hardware
+   the operator places it.
+2. **Perceive.** The rig's frames are fused and segmented
+   (:func:`~sadem.real.perception.perceive`); the arm waits at its home position, out
+   of the cameras' crop.
+3. **Locate.** A global start for ICP, with no knowledge of the true pose: every
+   stable pose of the object at 12 yaws, centred on the object cloud, each refined by
+   :class:`~sadem.real.perception.IcpTracker`; the fittest is the initial pose.
+4. **Probe.** ``T`` presses from above at points of the cloud's top face
+   (:func:`~sadem.sim.probing.choose_press_points`): a guarded move down in
+   ``press_step`` increments until the TCP force reaches the press's target; the
+   fingertip's travel past first contact is the compression. The twin's objects are
+   rigid geometry, as in the simulator, so the twin adds the stiffness model's
+   compression ``|F| / k_s`` to the arm's travel, and a soft object's pushes get the
+   torque correction of :mod:`sadem.sim.stiffness` at every control tick. ``k_s`` is
+   the least-squares fit of force against compression
+   (:func:`~sadem.sim.probing.stiffness_from_compressions`), and the contact clouds
+   (:func:`~sadem.sim.probing.contact_cloud`) are built as the simulator's probe
+   builds them, for a high-level agent's tactile input.
+5. **Decide.** Rigid -> poke, soft -> flip (the split that the paper's high-level agent
+   learns, Table 2), and that strategy's suggested target pose
+   (:func:`~sadem.tasks.decide.suggested_pose`) from the located pose and the bin's
+   panels.
+6. **Manipulate.** At most ``max_steps`` pushes: the observation of ``Manipulate-v0``'s
+   contract (object cloud and normals, goal flow from the ICP pose to the target, the
+   labelled env cloud), the low-level policy's action, :meth:`Robot.push
+   <sadem.real.robot.Robot.push>` (the paper's top and side contact modes), home,
+   perceive, track. The run stops when the *estimated* pose meets the success
+   condition (the robot knows no other); the twin also scores the true pose, which is
+   what its success rate reports.
+
+``clouds="mesh"`` (twin only) replaces steps 2-3 by the simulator's mesh-sampled clouds
+at the true pose: the same scenes, arm and pushes, so the difference in success is the
+perception gap alone.
+
+Every episode writes ``episode_NNNN/`` in the run folder: ``steps.jsonl`` (one record
+per step: ICP pose, fitness and error, the action, the planned waypoints, the TCP's
+peak force, seconds), ``clouds_NN.npz`` (the fused capture and the observation) and,
+with ``film=True``, ``film.gif`` of the twin.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import mujoco
+import numpy as np
+
+from sadem.core.geometry import Pose
+from sadem.core.io import atomic_path, atomic_write_text
+from sadem.core.types import ACTION_TYPES, PLANE, WALL, check_choice
+from sadem.envs.base import WORLD_BOUND
+from sadem.policies.base import Policy
+from sadem.priors.poses import stable_poses
+from sadem.real.cameras import KINECT_NOISE, Calibration, CameraRig, SimRig
+from sadem.real.localization import follow, locate, symmetric_angle, symmetric_pose, symmetries
+from sadem.real.perception import (
+    FusedCloud,
+    IcpDivergedError,
+    IcpTracker,
+    PerceptionConfig,
+    PerceptionError,
+    perceive,
+)
+from sadem.real.robot import (
+    TWIN_BASE,
+    BaseFrame,
+    Limits,
+    MotionReport,
+    PushConfig,
+    Robot,
+    SimRobot,
+    Waypoint,
+    bin_world,
+)
+from sadem.sim.objects import ObjectSpec
+from sadem.sim.perception import CAMERAS, MeshSurfaceSource, SurfaceSamples, sample_surface
+from sadem.sim.probing import (
+    ProbeConfig,
+    choose_press_points,
+    contact_cloud,
+    stiffness_from_compressions,
+)
+from sadem.sim.rendering import close_renderer, open_renderer
+from sadem.sim.scene import Panel, SceneConfig, sample_layout
+from sadem.sim.stiffness import MAX_STRAIN, StiffnessRange, compression, torque_correction
+from sadem.tasks.decide import suggested_pose
+from sadem.tasks.manipulate import TaskConfig, is_success, mean_distance, sample_initial
+
+__all__ = [
+    "CLOUDS",
+    "Cell",
+    "EpisodeRecord",
+    "HardwareCell",
+    "RunConfig",
+    "TwinCell",
+    "run_episode",
+    "summarize",
+]
+
+CLOUDS = ("twin", "mesh")
+"""Where the twin's observations come from: its cameras (fused, ICP) or the meshes."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Constants of a real run (SI units).
+
+    ``max_steps``: pushes per episode (the paper's 10); ``n_object_points`` /
+    ``n_env_points``: the low-level policy's cloud sizes; ``wall_fraction``: the share of
+    panel points in the env cloud (the simulator's); ``press_step``: the guarded press's
+    increment; ``contact_force``: the force that counts as first contact;
+    ``locate_yaws``: yaws tried per stable pose by :func:`locate`, which also runs
+    when tracking from the last pose fits less than ``relocate_fitness``; ``film``: write a GIF
+    of the twin (a frame every ``film_every`` control ticks).
+    """
+
+    max_steps: int = 10
+    n_object_points: int = 128
+    n_env_points: int = 128
+    wall_fraction: float = 0.3
+    press_step: float = 0.0005
+    press_speed: float = 0.01
+    contact_force: float = 0.1
+    locate_yaws: int = 12
+    relocate_fitness: float = 0.9
+    film: bool = False
+    film_every: int = 10
+    task: TaskConfig = TaskConfig()
+    probe: ProbeConfig = ProbeConfig()
+    push: PushConfig = PushConfig()
+    perception: PerceptionConfig = PerceptionConfig()
+
+    def __post_init__(self) -> None:
+        if min(self.max_steps, self.n_object_points, self.n_env_points, self.locate_yaws) < 1:
+            raise ValueError(f"step and point counts must be >= 1, got {self}")
+        if not (self.press_step > 0 and self.press_speed > 0 and self.contact_force > 0):
+            raise ValueError("press_step, press_speed and contact_force must be > 0")
+
+
+class Cell(Protocol):
+    """Where a real run acts: cameras, an arm, and the bin's panels (world frame)."""
+
+    rig: CameraRig
+    robot: Robot
+    base: BaseFrame
+    panels: tuple[Panel, ...]
+
+    def stage(self, rng: np.random.Generator, stiffness: str) -> None:
+        """Put a new object in the bin (``stiffness``: rigid, soft or mixed)."""
+        ...
+
+    def truth(self) -> tuple[Pose, float] | None:
+        """The object's true pose and ``k_s``, where known (the twin); else ``None``."""
+        ...
+
+    def press_compression(self, force: float) -> float:
+        """Compression (m) to add to the arm's travel under a press of ``force`` N: the
+        twin's stiffness model; 0 on hardware (the object itself gives)."""
+        ...
+
+    def close(self) -> None: ...
+
+
+class TwinCell:
+    """The digital twin: the simulator's bin (fixed panels) with ``obj`` on a free
+    joint, the UR5e twin (:class:`~sadem.real.robot.SimRobot`) beside it at
+    :data:`~sadem.real.robot.TWIN_BASE`, and three simulated Kinects
+    (:class:`~sadem.real.cameras.SimRig`, noise ``noise``; ``None``: exact depth;
+    ``calibration``: the twin's own poses by default) rendering the same MuJoCo world,
+    arm included."""
+
+    def __init__(
+        self,
+        obj: ObjectSpec,
+        seed: int = 0,
+        noise: Any = KINECT_NOISE,
+        limits: Limits | None = None,
+        scene: SceneConfig | None = None,
+        calibration: Calibration | None = None,
+    ) -> None:
+        limits = limits if limits is not None else Limits()
+        scene = scene if scene is not None else SceneConfig()
+        self.obj = obj
+        self.scene_cfg = scene
+        self.panels = sample_layout(np.random.default_rng(0), "fixed", scene)
+        self.base = TWIN_BASE
+        self.arm = SimRobot(limits, world=bin_world(obj, self.panels, scene), base=self.base)
+        self.robot: Robot = self.arm
+        self.model, self.data = self.arm.model, self.arm.data
+        joint = self.model.joint("object_free")
+        self._qpos = int(joint.qposadr[0])
+        self._qvel = int(joint.dofadr[0])
+        self._body = int(self.model.body("object").id)
+        self._object_geom = self.model.geom_bodyid == self._body
+        self.k_s = np.inf
+        self.arm.on_tick = self._soften
+        self.rig = SimRig(lambda: self, calibration, noise=noise, seed=seed)
+
+    def stage(self, rng: np.random.Generator, stiffness: str) -> None:
+        check_choice("stiffness", stiffness, ("rigid", "soft", "mixed"))
+        if stiffness == "mixed":
+            stiffness = "soft" if rng.random() < 0.5 else "rigid"
+        self.k_s = StiffnessRange().sample(rng) if stiffness == "soft" else np.inf
+        pose = sample_initial(self.obj, stable_poses(self.obj), self.panels, rng, TaskConfig())
+        # A twin can do what a lab cannot: start every episode from rest at home, even
+        # after a stop that left the arm jammed against the object.
+        self.arm.reset()
+        if self.robot is not self.arm:
+            self.robot.home()
+        self.data.qpos[self._qpos : self._qpos + 7] = np.r_[pose.pos, pose.quat]
+        self.data.qvel[self._qvel : self._qvel + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def truth(self) -> tuple[Pose, float]:
+        q = self.data.qpos[self._qpos : self._qpos + 7]
+        return Pose(q[:3].copy(), q[3:] / np.linalg.norm(q[3:])), float(self.k_s)
+
+    def press_compression(self, force: float) -> float:
+        """``|F| / k_s``, capped at ``MAX_STRAIN`` of the object's least extent (foam
+        densifies; the simulator's probe caps along the press normal)."""
+        extent = np.ptp(self.obj.hull_vertices, axis=0).min()
+        return float(min(compression(force, self.k_s), MAX_STRAIN * extent))
+
+    def _soften(self) -> None:
+        """The stiffness model's torque correction on the object (soft objects only),
+        from the tool's contacts with it, as the simulator applies it every tick."""
+        d = self.data
+        d.xfrc_applied[self._body] = 0.0
+        if np.isinf(self.k_s):
+            return
+        points, forces = [], []
+        local = np.zeros(6)
+        tool = self.arm._tool_geom
+        for i in range(d.ncon):
+            g1, g2 = d.contact.geom[i]
+            if not ((tool[g1] and self._object_geom[g2]) or (tool[g2] and self._object_geom[g1])):
+                continue
+            mujoco.mj_contactForce(self.model, d, i, local)
+            world = d.contact.frame[i].reshape(3, 3).T @ local[:3]
+            # The force acts on geom2 along +normal: on the object when it is geom2.
+            points.append(d.contact.pos[i].copy())
+            forces.append(world if self._object_geom[g2] else -world)
+        if forces:
+            com = d.xipos[self._body]
+            d.xfrc_applied[self._body, 3:] = torque_correction(
+                np.array(points), np.array(forces), com, self.k_s
+            )
+
+    def close(self) -> None:
+        self.rig.close()
+
+
+class HardwareCell:
+    """A lab's cell: its calibrated ``rig`` (e.g.
+    :class:`~sadem.real.cameras.AzureKinectRig`), its ``robot`` (e.g.
+    :class:`~sadem.real.robot.URRobot`), the robot's ``base`` in the world frame of the
+    calibration, and the bin's ``panels``. Staging asks the operator to place the
+    object (``ask``: a prompt function, :func:`input` by default)."""
+
+    def __init__(
+        self,
+        rig: CameraRig,
+        robot: Robot,
+        base: BaseFrame,
+        panels: tuple[Panel, ...],
+        ask: Callable[[str], str] = input,
+    ) -> None:
+        self.rig, self.robot, self.base, self.panels = rig, robot, base, panels
+        self._ask = ask
+
+    def stage(self, rng: np.random.Generator, stiffness: str) -> None:
+        self.robot.home()
+        self._ask(f"place a {stiffness} object in the bin, lying flat, then press Enter: ")
+
+    def truth(self) -> None:
+        return None
+
+    def press_compression(self, force: float) -> float:
+        return 0.0
+
+    def close(self) -> None:
+        self.rig.close()
+        close = getattr(self.robot, "close", None)
+        if close is not None:
+            close()
+
+
+@dataclass
+class EpisodeRecord:
+    """What one real episode did (see the module docstring)."""
+
+    episode: int
+    object: str
+    stiffness: str
+    k_s: float
+    k_s_estimate: float
+    action_type: str
+    target_pos: list[float]
+    target_quat: list[float]
+    success: bool
+    """The true pose meets the success condition (twin); the estimate's on hardware."""
+    estimated_success: bool
+    steps: int
+    final_distance: float
+    icp_error_mm: list[float] = field(default_factory=list)
+    icp_error_deg: list[float] = field(default_factory=list)
+    seconds_per_step: float = 0.0
+    error: str | None = None
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def press(
+    cell: Cell, point: np.ndarray, normal: np.ndarray, target: float, cfg: RunConfig
+) -> tuple[float, float]:
+    """One guarded press into ``point`` ``(3,)`` (world) along ``-normal`` up to
+    ``target`` N: the measured force (N) and the compression (m), the fingertip's
+    travel past first contact plus :meth:`Cell.press_compression`.
+
+    The approach moves ``press_step`` at a time, then, once the tool feels
+    ``contact_force``, a tenth of that, so that the force does not overshoot its target
+    by much on a stiff object."""
+    robot, base, push = cell.robot, cell.base, cfg.push
+    tcp = base.point_to_base(point + push.finger_radius * normal)
+    down = -base.vector_to_base(normal)
+    start = tcp - down * cfg.probe.standoff
+    transit = max(start[2], push.floor_z + push.transit_height)
+    robot.follow(
+        [
+            Waypoint(np.r_[start[:2], transit], push.travel_speed, "above press"),
+            Waypoint(start, push.approach_speed, "press start"),
+        ]
+    )
+    zero = getattr(robot, "zero_force_sensor", None)
+    if zero is not None:
+        zero()
+    travel, touched, force = 0.0, None, 0.0
+    limit = cfg.probe.standoff + cfg.probe.max_depth
+    while travel < limit:
+        travel += cfg.press_step if touched is None else cfg.press_step / 10
+        robot.move_to(start + travel * down, speed=cfg.press_speed)
+        force = float(-robot.tcp_force() @ down)
+        if touched is None and force > cfg.contact_force:
+            touched = robot.tcp_position()
+        if force >= target:
+            break
+    # The travel past first contact as the arm measured it, not as it was commanded.
+    arm = 0.0 if touched is None else max(0.0, float((robot.tcp_position() - touched) @ down))
+    robot.move_to(start, speed=push.approach_speed)
+    robot.move_to(np.r_[start[:2], transit], speed=push.approach_speed)
+    return force, arm + cell.press_compression(force)
+
+
+def _probe(
+    cell: Cell, cloud: FusedCloud, rng: np.random.Generator, cfg: RunConfig
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """Press the object ``T`` times: ``(k_s, clouds (T, N_t, 3), forces (T,))``. ``k_s``
+    comes from the measured forces and compressions
+    (:func:`~sadem.sim.probing.stiffness_from_compressions`); the contact clouds, the
+    observed cloud dented by each compression as the simulator's probe builds them,
+    are the high-level agent's tactile input."""
+    points = cloud.object_points.astype(np.float64)
+    normals = cloud.object_normals.astype(np.float64)
+    idx = choose_press_points(points, normals, cfg.probe.n_presses, cfg.probe, rng)
+    targets = np.linspace(*cfg.probe.force_range, cfg.probe.n_presses)
+    clouds, forces, deltas = [], [], []
+    for i, target in zip(idx, targets, strict=True):
+        force, delta = press(cell, points[i], normals[i], float(target), cfg)
+        clouds.append(contact_cloud(points, normals, int(i), delta, cfg.probe, rng))
+        forces.append(force)
+        deltas.append(delta)
+    cell.robot.home()
+    forces_array = np.asarray(forces)
+    k_s = stiffness_from_compressions(forces_array, np.asarray(deltas))
+    return k_s, np.stack(clouds), forces_array
+
+
+def _observation(
+    samples: SurfaceSamples,
+    points: np.ndarray,
+    normals: np.ndarray,
+    pose: Pose,
+    target: Pose,
+    env_points: np.ndarray,
+    env_labels: np.ndarray,
+    action_type: str,
+) -> dict[str, np.ndarray | int]:
+    """``Manipulate-v0``'s observation: each observed point's goal flow is that of the
+    nearest surface sample once the point is moved into the object's frame by ``pose``."""
+    local = (points - pose.pos) @ pose.rot
+    nearest = np.argmin(((local[:, None, :] - samples.points[None]) ** 2).sum(-1), axis=1)
+    goal = samples.points[nearest] @ target.rot.T + target.pos
+    b = WORLD_BOUND
+    return {
+        "object_points": np.clip(points, -b, b).astype(np.float32),
+        "object_normals": normals.astype(np.float32),
+        "goal_flow": np.clip(goal - points, -2 * b, 2 * b).astype(np.float32),
+        "env_points": env_points.astype(np.float32),
+        "env_labels": env_labels.astype(np.float32),
+        "action_type": ACTION_TYPES.index(action_type),
+    }
+
+
+def _draw(n: int, m: int, rng: np.random.Generator) -> np.ndarray:
+    return rng.choice(m, size=n, replace=m < n)
+
+
+def _env_cloud(cloud: FusedCloud, cfg: RunConfig, rng: np.random.Generator):
+    floor = np.flatnonzero(cloud.env_labels == PLANE)
+    walls = np.flatnonzero(cloud.env_labels == WALL)
+    n_wall = 0 if len(walls) == 0 else int(round(cfg.n_env_points * cfg.wall_fraction))
+    n_wall = cfg.n_env_points if len(floor) == 0 else n_wall
+    pick = np.concatenate(
+        [
+            floor[_draw(cfg.n_env_points - n_wall, len(floor), rng)],
+            walls[_draw(n_wall, len(walls), rng)],
+        ]
+    )
+    return cloud.env_points[pick], cloud.env_labels[pick]
+
+
+def _mesh_clouds(
+    cell: TwinCell, samples: SurfaceSamples, cfg: RunConfig, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The simulator's observation of the twin's true state: visible surface samples at
+    the true pose, env points sampled on the floor and the panels' inner faces."""
+    pose, _ = cell.truth()
+    source = MeshSurfaceSource(cfg.n_object_points, cfg.n_env_points, cfg.wall_fraction)
+    _, points, normals = source.object_cloud(samples, pose.pos, pose.rot, rng)
+    env_points, env_labels = source.env_cloud(cell.panels, rng)
+    return points, normals, env_points, env_labels
+
+
+class _Film:
+    """Frames of the twin from a camera above the bin, written as a GIF."""
+
+    def __init__(self, cell: TwinCell, every: int, size: tuple[int, int] = (360, 480)):
+        self.cell, self.every, self.frames, self._ticks = cell, every, [], 0
+        self.renderer = open_renderer(cell.model, *size)
+        self.camera = mujoco.MjvCamera()
+        self.camera.lookat[:] = (0.0, 0.0, 0.05)
+        self.camera.distance, self.camera.azimuth, self.camera.elevation = 1.3, 0.0, -45.0
+
+    def tick(self) -> None:
+        self._ticks += 1
+        if self._ticks % self.every == 0:
+            self.snap()
+
+    def snap(self) -> None:
+        self.renderer.update_scene(self.cell.data, camera=self.camera)
+        self.frames.append(self.renderer.render().copy())
+
+    def write(self, path: Path, fps: int = 10) -> None:
+        import imageio.v3 as iio
+
+        if self.frames:
+            with atomic_path(path) as tmp:
+                iio.imwrite(
+                    tmp, np.stack(self.frames), extension=".gif", duration=1000 / fps, loop=0
+                )
+
+    def close(self) -> None:
+        close_renderer(self.renderer)
+
+
+def run_episode(
+    cell: Cell,
+    obj: ObjectSpec,
+    low: Policy,
+    episode: int,
+    rng: np.random.Generator,
+    out: Path,
+    stiffness: str = "mixed",
+    clouds: str = "twin",
+    cfg: RunConfig = RunConfig(),
+    log: Callable[[str], None] = lambda line: None,
+) -> EpisodeRecord:
+    """Run one episode (module docstring) and write its folder under ``out``.
+
+    A perception failure (no object after the crop), a diverged ICP, an unreachable
+    contact or a force over the limit ends the episode with the arm held where it is;
+    the record's ``error`` says what happened, and the episode counts as failed.
+    """
+    check_choice("clouds", clouds, CLOUDS)
+    twin = isinstance(cell, TwinCell)
+    if clouds == "mesh" and not twin:
+        raise ValueError("clouds='mesh' needs the twin: hardware has no meshes to sample")
+    folder = out / f"episode_{episode:04d}"
+    folder.mkdir(parents=True, exist_ok=True)
+    samples = sample_surface(obj)
+    rotations = symmetries(obj)
+    tracker = IcpTracker(samples, cameras=np.asarray(CAMERAS))
+    film = _Film(cell, cfg.film_every) if cfg.film and twin else None
+    if film is not None:
+        cell.arm.on_tick = _chain(cell.arm.on_tick, film.tick)
+    lines: list[str] = []
+    step_seconds: list[float] = []
+    started = time.perf_counter()
+    record = EpisodeRecord(
+        episode=episode,
+        object=obj.name,
+        stiffness="",
+        k_s=float("nan"),
+        k_s_estimate=float("nan"),
+        action_type="",
+        target_pos=[],
+        target_quat=[],
+        success=False,
+        estimated_success=False,
+        steps=0,
+        final_distance=float("nan"),
+    )
+    try:
+        cell.stage(rng, stiffness)
+        truth = cell.truth()
+        if truth is not None:
+            record.k_s = truth[1]
+        record.stiffness = "rigid" if not np.isfinite(record.k_s) else "soft"
+        t0 = time.perf_counter()
+        capture = perceive(cell.rig.capture(), cell.rig.calibration, cfg.perception)
+        found, _ = locate(tracker, capture, obj, cfg.locate_yaws)
+        pose = Pose(found.pos, found.quat)
+        t1 = time.perf_counter()
+        k_est, _, forces = _probe(cell, capture, rng, cfg)
+        record.k_s_estimate = float(k_est)
+        if truth is None:
+            record.stiffness = "rigid" if np.isinf(k_est) else "soft"
+        t2 = time.perf_counter()
+        action_type = "poke" if np.isinf(k_est) else "flip"
+        target = suggested_pose(obj, pose, cell.panels, action_type, cfg.task)
+        record.action_type = action_type
+        record.target_pos = target.pos.round(4).tolist()
+        record.target_quat = target.quat.round(4).tolist()
+        log(
+            f"episode {episode}: {record.stiffness} {obj.name}, k_s estimate "
+            f"{k_est:.0f} N/m from presses of {np.round(forces, 2).tolist()} N -> {action_type}"
+        )
+        record.seconds = {"locate": t1 - t0, "probe": t2 - t1}
+        capture = perceive(cell.rig.capture(), cell.rig.calibration, cfg.perception)
+        pose = _track(tracker, capture, obj, cfg)
+        for step in range(cfg.max_steps):
+            s0 = time.perf_counter()
+            if clouds == "mesh":
+                points, normals, env_points, env_labels = _mesh_clouds(cell, samples, cfg, rng)
+                pose = cell.truth()[0]
+            else:
+                pick = _draw(cfg.n_object_points, len(capture.object_points), rng)
+                points = capture.object_points[pick].astype(np.float64)
+                normals = capture.object_normals[pick].astype(np.float64)
+                env_points, env_labels = _env_cloud(capture, cfg, rng)
+            obs = _observation(
+                samples, points, normals, pose, target, env_points, env_labels, action_type
+            )
+            distance = mean_distance(samples.points, pose, target)
+            if is_success(distance, pose, cfg.task):
+                record.estimated_success = True
+                break
+            action = np.asarray(low.act(obs), dtype=np.float64)
+            index = int(round(action[0]))
+            contact, normal, direction = points[index], normals[index], action[1:4]
+            motion = cell.robot.push(
+                cell.base.point_to_base(contact),
+                cell.base.vector_to_base(normal),
+                cell.base.vector_to_base(direction),
+                cfg.push,
+            )
+            cell.robot.home()
+            if film is not None:
+                film.snap()
+            capture = perceive(cell.rig.capture(), cell.rig.calibration, cfg.perception)
+            pose = _track(tracker, capture, obj, cfg) if clouds == "twin" else cell.truth()[0]
+            record.steps = step + 1
+            entry = _step_entry(step, pose, rotations, cell, contact, normal, direction, motion)
+            step_seconds.append(time.perf_counter() - s0)
+            entry["seconds"] = step_seconds[-1]
+            lines.append(json.dumps(entry))
+            if "icp_error_mm" in entry:
+                record.icp_error_mm.append(entry["icp_error_mm"])
+                record.icp_error_deg.append(entry["icp_error_deg"])
+            _save_clouds(folder / f"clouds_{step:02d}.npz", capture, obs)
+        else:
+            distance = mean_distance(samples.points, pose, target)
+            record.estimated_success = bool(is_success(distance, pose, cfg.task))
+        truth = cell.truth()
+        final = truth[0] if truth is not None else pose
+        final = symmetric_pose(samples.points, final, target, rotations)
+        record.final_distance = mean_distance(samples.points, final, target)
+        record.success = bool(is_success(record.final_distance, final, cfg.task))
+    except (PerceptionError, IcpDivergedError, ValueError, RuntimeError) as exc:
+        cell.robot.stop()
+        record.error = f"{type(exc).__name__}: {exc}"
+        log(f"episode {episode}: stopped: {record.error}")
+    finally:
+        if film is not None:
+            film.write(folder / "film.gif")
+            film.close()
+            cell.arm.on_tick = cell.arm.on_tick.first
+    record.seconds_per_step = float(np.mean(step_seconds)) if step_seconds else 0.0
+    record.seconds["total"] = time.perf_counter() - started
+    atomic_write_text(folder / "steps.jsonl", "".join(line + "\n" for line in lines))
+    atomic_write_text(folder / "episode.json", json.dumps(asdict(record), indent=2))
+    return record
+
+
+def _track(tracker: IcpTracker, capture: FusedCloud, obj: ObjectSpec, cfg: RunConfig) -> Pose:
+    return follow(tracker, capture, obj, cfg.relocate_fitness, cfg.locate_yaws)[0]
+
+
+class _chain:
+    """Call ``first`` (if any) then ``second``: a film's tick after the twin's own."""
+
+    def __init__(self, first: Callable[[], None] | None, second: Callable[[], None]):
+        self.first, self.second = first, second
+
+    def __call__(self) -> None:
+        if self.first is not None:
+            self.first()
+        self.second()
+
+
+def _step_entry(
+    step: int,
+    pose: Pose,
+    rotations: np.ndarray,
+    cell: Cell,
+    contact: np.ndarray,
+    normal: np.ndarray,
+    direction: np.ndarray,
+    motion: MotionReport,
+) -> dict[str, Any]:
+    entry: dict[str, Any] = {
+        "step": step,
+        "contact": np.round(contact, 4).tolist(),
+        "normal": np.round(normal, 4).tolist(),
+        "direction": np.round(direction, 4).tolist(),
+        "waypoints": [
+            {"label": w.label, "position": np.round(w.position, 4).tolist(), "speed": w.speed}
+            for w in motion.waypoints
+        ],
+        "peak_force": float(motion.peak_force),
+        "pose_pos": np.round(pose.pos, 5).tolist(),
+        "pose_quat": np.round(pose.quat, 5).tolist(),
+    }
+    truth = cell.truth()
+    if truth is not None:
+        entry["icp_error_mm"] = float(1e3 * np.linalg.norm(pose.pos - truth[0].pos))
+        entry["icp_error_deg"] = float(np.rad2deg(symmetric_angle(pose, truth[0], rotations)))
+    return entry
+
+
+def _save_clouds(path: Path, capture: FusedCloud, obs: dict[str, Any]) -> None:
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(
+                f,
+                fused=capture.points.astype(np.float32),
+                fused_object=capture.object_points.astype(np.float32),
+                **{k: np.asarray(v) for k, v in obs.items()},
+            )
+
+
+def summarize(records: list[EpisodeRecord]) -> dict[str, Any]:
+    """``success_rate`` (and by stiffness), ``icp_error_mm`` / ``icp_error_deg`` (median
+    and 90th percentile over every tracked step), ``seconds_per_step`` (median), the
+    strategies chosen by stiffness and the episodes stopped by an error."""
+
+    def rate(rows: list[EpisodeRecord]) -> float | None:
+        return float(np.mean([r.success for r in rows])) if rows else None
+
+    def quantile(values: list[float], q: float) -> float | None:
+        return float(np.quantile(values, q)) if values else None
+
+    mm = [e for r in records for e in r.icp_error_mm]
+    deg = [e for r in records for e in r.icp_error_deg]
+    by = {k: [r for r in records if r.stiffness == k] for k in ("rigid", "soft")}
+    steps = [r.seconds_per_step for r in records if r.steps]
+    # Episodes whose true k_s is known (the twin) and whose probe ran.
+    probed = [r for r in records if not np.isnan(r.k_s) and not np.isnan(r.k_s_estimate)]
+    return {
+        "episodes": len(records),
+        "success_rate": rate(records),
+        "success_rate_rigid": rate(by["rigid"]),
+        "success_rate_soft": rate(by["soft"]),
+        "icp_error_mm": quantile(mm, 0.5),
+        "icp_error_deg": quantile(deg, 0.5),
+        "icp_error_mm_p90": quantile(mm, 0.9),
+        "icp_error_deg_p90": quantile(deg, 0.9),
+        "seconds_per_step": quantile(steps, 0.5),
+        "type_by_stiffness": {
+            k: {t: sum(r.action_type == t for r in rows) for t in ACTION_TYPES}
+            for k, rows in by.items()
+        },
+        "stiffness_correct": (
+            float(np.mean([np.isinf(r.k_s) == np.isinf(r.k_s_estimate) for r in probed]))
+            if probed
+            else None
+        ),
+        "errors": sum(r.error is not None for r in records),
+    }
