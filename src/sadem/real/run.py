@@ -86,6 +86,7 @@ from sadem.real.robot import (
 )
 from sadem.sim.objects import ObjectSpec
 from sadem.sim.perception import CAMERAS, MeshSurfaceSource, SurfaceSamples, sample_surface
+from sadem.sim.primitive import PrimitiveConfig
 from sadem.sim.probing import (
     ProbeConfig,
     choose_press_points,
@@ -113,6 +114,13 @@ CLOUDS = ("twin", "mesh")
 """Where the twin's observations come from: its cameras (fused, ICP) or the meshes."""
 
 
+TWIN_PUSH = PushConfig.from_primitive(PrimitiveConfig(), approach_speed=0.2)
+"""The arm's push: the simulated primitive's distances and its 0.2 m/s push (the
+policies were trained on it: at :class:`~sadem.real.robot.PushConfig`'s 0.03 m/s the
+scripted rigid pokes succeed far less often in the twin), with the approach at 0.2 m/s
+instead of 0.4 (under :class:`~sadem.real.robot.Limits`' 0.25 m/s)."""
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """Constants of a real run (SI units).
@@ -121,9 +129,11 @@ class RunConfig:
     ``n_env_points``: the low-level policy's cloud sizes; ``wall_fraction``: the share of
     panel points in the env cloud (the simulator's); ``press_step``: the guarded press's
     increment; ``contact_force``: the force that counts as first contact;
-    ``locate_yaws``: yaws tried per stable pose by :func:`locate`, which also runs
-    when tracking from the last pose fits less than ``relocate_fitness``; ``film``: write a GIF
-    of the twin (a frame every ``film_every`` control ticks).
+    ``locate_yaws``: yaws tried per stable pose by
+    :func:`~sadem.real.localization.locate`, which also runs when tracking from the last
+    pose fits less than ``relocate_fitness``; ``film``: write a GIF of the twin (a frame
+    every ``film_every`` control ticks); ``push``: the arm's primitive
+    (:data:`TWIN_PUSH`).
     """
 
     max_steps: int = 10
@@ -139,7 +149,7 @@ class RunConfig:
     film_every: int = 10
     task: TaskConfig = TaskConfig()
     probe: ProbeConfig = ProbeConfig()
-    push: PushConfig = PushConfig()
+    push: PushConfig = TWIN_PUSH
     perception: PerceptionConfig = PerceptionConfig()
 
     def __post_init__(self) -> None:
@@ -363,15 +373,13 @@ def press(
 
 
 def _probe(
-    cell: Cell, cloud: FusedCloud, rng: np.random.Generator, cfg: RunConfig
+    cell: Cell, points: np.ndarray, normals: np.ndarray, rng: np.random.Generator, cfg: RunConfig
 ) -> tuple[float, np.ndarray, np.ndarray]:
     """Press the object ``T`` times: ``(k_s, clouds (T, N_t, 3), forces (T,))``. ``k_s``
     comes from the measured forces and compressions
     (:func:`~sadem.sim.probing.stiffness_from_compressions`); the contact clouds, the
     observed cloud dented by each compression as the simulator's probe builds them,
     are the high-level agent's tactile input."""
-    points = cloud.object_points.astype(np.float64)
-    normals = cloud.object_normals.astype(np.float64)
     idx = choose_press_points(points, normals, cfg.probe.n_presses, cfg.probe, rng)
     targets = np.linspace(*cfg.probe.force_range, cfg.probe.n_presses)
     clouds, forces, deltas = [], [], []
@@ -430,16 +438,55 @@ def _env_cloud(cloud: FusedCloud, cfg: RunConfig, rng: np.random.Generator):
     return cloud.env_points[pick], cloud.env_labels[pick]
 
 
-def _mesh_clouds(
-    cell: TwinCell, samples: SurfaceSamples, cfg: RunConfig, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The simulator's observation of the twin's true state: visible surface samples at
-    the true pose, env points sampled on the floor and the panels' inner faces."""
-    pose, _ = cell.truth()
-    source = MeshSurfaceSource(cfg.n_object_points, cfg.n_env_points, cfg.wall_fraction)
-    _, points, normals = source.object_cloud(samples, pose.pos, pose.rot, rng)
-    env_points, env_labels = source.env_cloud(cell.panels, rng)
-    return points, normals, env_points, env_labels
+class _Eyes:
+    """What the robot sees, step by step: the rig's fused capture with the object's pose
+    from ICP (``clouds="twin"``; on hardware always), or the simulator's mesh samples
+    at the twin's true pose (``clouds="mesh"``)."""
+
+    def __init__(
+        self, cell: Cell, obj: ObjectSpec, clouds: str, cfg: RunConfig, rng: np.random.Generator
+    ):
+        self.cell, self.obj, self.clouds, self.cfg, self.rng = cell, obj, clouds, cfg, rng
+        self.samples = sample_surface(obj)
+        self.tracker = IcpTracker(self.samples, cameras=np.asarray(CAMERAS))
+        self.mesh = MeshSurfaceSource(cfg.n_object_points, cfg.n_env_points, cfg.wall_fraction)
+        self.capture: FusedCloud | None = None
+
+    def _perceive(self) -> FusedCloud:
+        rig = self.cell.rig
+        self.capture = perceive(rig.capture(), rig.calibration, self.cfg.perception)
+        return self.capture
+
+    def locate(self) -> tuple[Pose, np.ndarray, np.ndarray]:
+        """The object's pose with no prior and its whole observed cloud, points and
+        normals ``(M, 3)`` (for the probe's press points)."""
+        if self.clouds == "mesh":
+            pose = self.cell.truth()[0]
+            _, points, normals = MeshSurfaceSource(1024).object_cloud(
+                self.samples, pose.pos, pose.rot, self.rng
+            )
+            return pose, points, normals
+        cloud = self._perceive()
+        found, _ = locate(self.tracker, cloud, self.obj, self.cfg.locate_yaws)
+        points = cloud.object_points.astype(np.float64)
+        return Pose(found.pos, found.quat), points, cloud.object_normals.astype(np.float64)
+
+    def look(self) -> tuple[Pose, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Pose, object points and normals ``(N_o, 3)``, env points ``(N_e, 3)`` and
+        labels ``(N_e,)`` now, in the low-level policy's cloud sizes."""
+        cfg, rng = self.cfg, self.rng
+        if self.clouds == "mesh":
+            pose = self.cell.truth()[0]
+            _, points, normals = self.mesh.object_cloud(self.samples, pose.pos, pose.rot, rng)
+            env_points, env_labels = self.mesh.env_cloud(self.cell.panels, rng)
+            return pose, points, normals, env_points, env_labels
+        cloud = self._perceive()
+        pose = follow(self.tracker, cloud, self.obj, cfg.relocate_fitness, cfg.locate_yaws)[0]
+        pick = _draw(cfg.n_object_points, len(cloud.object_points), rng)
+        points = cloud.object_points[pick].astype(np.float64)
+        normals = cloud.object_normals[pick].astype(np.float64)
+        env_points, env_labels = _env_cloud(cloud, cfg, rng)
+        return pose, points, normals, env_points, env_labels
 
 
 class _Film:
@@ -498,9 +545,8 @@ def run_episode(
         raise ValueError("clouds='mesh' needs the twin: hardware has no meshes to sample")
     folder = out / f"episode_{episode:04d}"
     folder.mkdir(parents=True, exist_ok=True)
-    samples = sample_surface(obj)
-    rotations = symmetries(obj)
-    tracker = IcpTracker(samples, cameras=np.asarray(CAMERAS))
+    eyes = _Eyes(cell, obj, clouds, cfg, rng)
+    samples, rotations = eyes.samples, symmetries(obj)
     film = _Film(cell, cfg.film_every) if cfg.film and twin else None
     if film is not None:
         cell.arm.on_tick = _chain(cell.arm.on_tick, film.tick)
@@ -523,52 +569,38 @@ def run_episode(
     )
     try:
         cell.stage(rng, stiffness)
-        truth = cell.truth()
-        if truth is not None:
-            record.k_s = truth[1]
-        record.stiffness = "rigid" if not np.isfinite(record.k_s) else "soft"
         t0 = time.perf_counter()
-        capture = perceive(cell.rig.capture(), cell.rig.calibration, cfg.perception)
-        found, _ = locate(tracker, capture, obj, cfg.locate_yaws)
-        pose = Pose(found.pos, found.quat)
+        pose, cloud_points, cloud_normals = eyes.locate()
         t1 = time.perf_counter()
-        k_est, _, forces = _probe(cell, capture, rng, cfg)
-        record.k_s_estimate = float(k_est)
-        if truth is None:
-            record.stiffness = "rigid" if np.isinf(k_est) else "soft"
+        k_est, _, forces = _probe(cell, cloud_points, cloud_normals, rng, cfg)
         t2 = time.perf_counter()
+        truth = cell.truth()
+        record.k_s = truth[1] if truth is not None else float("nan")
+        record.k_s_estimate = float(k_est)
+        known = record.k_s if truth is not None else k_est
+        record.stiffness = "rigid" if np.isinf(known) else "soft"
         action_type = "poke" if np.isinf(k_est) else "flip"
         target = suggested_pose(obj, pose, cell.panels, action_type, cfg.task)
         record.action_type = action_type
         record.target_pos = target.pos.round(4).tolist()
         record.target_quat = target.quat.round(4).tolist()
+        record.seconds = {"locate": t1 - t0, "probe": t2 - t1}
         log(
             f"episode {episode}: {record.stiffness} {obj.name}, k_s estimate "
             f"{k_est:.0f} N/m from presses of {np.round(forces, 2).tolist()} N -> {action_type}"
         )
-        record.seconds = {"locate": t1 - t0, "probe": t2 - t1}
-        capture = perceive(cell.rig.capture(), cell.rig.calibration, cfg.perception)
-        pose = _track(tracker, capture, obj, cfg)
+        pose, points, normals, env_points, env_labels = eyes.look()
         for step in range(cfg.max_steps):
             s0 = time.perf_counter()
-            if clouds == "mesh":
-                points, normals, env_points, env_labels = _mesh_clouds(cell, samples, cfg, rng)
-                pose = cell.truth()[0]
-            else:
-                pick = _draw(cfg.n_object_points, len(capture.object_points), rng)
-                points = capture.object_points[pick].astype(np.float64)
-                normals = capture.object_normals[pick].astype(np.float64)
-                env_points, env_labels = _env_cloud(capture, cfg, rng)
             obs = _observation(
                 samples, points, normals, pose, target, env_points, env_labels, action_type
             )
-            distance = mean_distance(samples.points, pose, target)
-            if is_success(distance, pose, cfg.task):
+            if is_success(mean_distance(samples.points, pose, target), pose, cfg.task):
                 record.estimated_success = True
                 break
             action = np.asarray(low.act(obs), dtype=np.float64)
-            index = int(round(action[0]))
-            contact, normal, direction = points[index], normals[index], action[1:4]
+            contact, normal = points[int(round(action[0]))], normals[int(round(action[0]))]
+            direction = action[1:4]
             motion = cell.robot.push(
                 cell.base.point_to_base(contact),
                 cell.base.vector_to_base(normal),
@@ -578,17 +610,19 @@ def run_episode(
             cell.robot.home()
             if film is not None:
                 film.snap()
-            capture = perceive(cell.rig.capture(), cell.rig.calibration, cfg.perception)
-            pose = _track(tracker, capture, obj, cfg) if clouds == "twin" else cell.truth()[0]
+            pose, points, normals, env_points, env_labels = eyes.look()
             record.steps = step + 1
-            entry = _step_entry(step, pose, rotations, cell, contact, normal, direction, motion)
+            entry = _step_entry(step, pose, cell, contact, normal, direction, motion)
+            if clouds == "twin" and truth is not None:
+                entry.update(_pose_error(pose, cell.truth()[0], rotations))
             step_seconds.append(time.perf_counter() - s0)
             entry["seconds"] = step_seconds[-1]
             lines.append(json.dumps(entry))
             if "icp_error_mm" in entry:
                 record.icp_error_mm.append(entry["icp_error_mm"])
                 record.icp_error_deg.append(entry["icp_error_deg"])
-            _save_clouds(folder / f"clouds_{step:02d}.npz", capture, obs)
+            if eyes.capture is not None:
+                _save_clouds(folder / f"clouds_{step:02d}.npz", eyes.capture, obs)
         else:
             distance = mean_distance(samples.points, pose, target)
             record.estimated_success = bool(is_success(distance, pose, cfg.task))
@@ -613,10 +647,6 @@ def run_episode(
     return record
 
 
-def _track(tracker: IcpTracker, capture: FusedCloud, obj: ObjectSpec, cfg: RunConfig) -> Pose:
-    return follow(tracker, capture, obj, cfg.relocate_fitness, cfg.locate_yaws)[0]
-
-
 class _chain:
     """Call ``first`` (if any) then ``second``: a film's tick after the twin's own."""
 
@@ -629,17 +659,24 @@ class _chain:
         self.second()
 
 
+def _pose_error(pose: Pose, truth: Pose, rotations: np.ndarray) -> dict[str, float]:
+    """ICP's position error (mm) and orientation error up to the symmetries (degrees)."""
+    return {
+        "icp_error_mm": float(1e3 * np.linalg.norm(pose.pos - truth.pos)),
+        "icp_error_deg": float(np.rad2deg(symmetric_angle(pose, truth, rotations))),
+    }
+
+
 def _step_entry(
     step: int,
     pose: Pose,
-    rotations: np.ndarray,
     cell: Cell,
     contact: np.ndarray,
     normal: np.ndarray,
     direction: np.ndarray,
     motion: MotionReport,
 ) -> dict[str, Any]:
-    entry: dict[str, Any] = {
+    return {
         "step": step,
         "contact": np.round(contact, 4).tolist(),
         "normal": np.round(normal, 4).tolist(),
@@ -652,11 +689,6 @@ def _step_entry(
         "pose_pos": np.round(pose.pos, 5).tolist(),
         "pose_quat": np.round(pose.quat, 5).tolist(),
     }
-    truth = cell.truth()
-    if truth is not None:
-        entry["icp_error_mm"] = float(1e3 * np.linalg.norm(pose.pos - truth[0].pos))
-        entry["icp_error_deg"] = float(np.rad2deg(symmetric_angle(pose, truth[0], rotations)))
-    return entry
 
 
 def _save_clouds(path: Path, capture: FusedCloud, obs: dict[str, Any]) -> None:
