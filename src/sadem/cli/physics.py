@@ -10,7 +10,8 @@ from sadem.cli.args import positive_int
 
 SOFT_MODEL_HELP = (
     "how a soft object is soft: torque (torque correction on rigid geometry) | contact "
-    "(compliant finger and panel contacts) | both"
+    "(compliant finger and panel contacts) | both | flex (a deformable MuJoCo flex box, "
+    "the slow reference; single-box objects only)"
 )
 """Help of ``--soft-model``, shared with ``sadem bench env`` (the names are checked where
 they are used, so that building the parser imports no simulator code)."""

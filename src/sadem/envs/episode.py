@@ -1,7 +1,8 @@
 """The physical draw of an episode, shared by both envs: object, size, stiffness, panel
 layout, mass, friction and a settled, non-graspable initial pose.
 
-The stiffness reaches the physics here only under a compliant-contact soft model
+The stiffness reaches the physics here under a compliant-contact soft model and under
+the flex model, whose soft episodes get a deformable scene
 (:meth:`~sadem.sim.scene.Scene.set_compliance`); the torque model applies ``k_s`` in the
 push primitive instead."""
 
@@ -76,7 +77,6 @@ class EpisodeSampler:
         into the scene and let the object settle in its initial pose."""
         obj = cache.pick(options.get("object"), rng)
         scale = float(rng.choice(self.randomization.size_scales))
-        scene = cache.scene(obj, scale)
         stiffness = options.get("stiffness") or draw(self.stiffness_mode, STIFFNESS_KINDS, rng)
         check_choice("stiffness", stiffness, STIFFNESS_KINDS)
         if stiffness == "rigid":
@@ -89,6 +89,8 @@ class EpisodeSampler:
                 )
         else:
             k_s = self.randomization.stiffness.sample(rng)
+        # Drawing the scene takes nothing from rng: the draws above keep their order.
+        scene = cache.scene(obj, scale, soft=stiffness == "soft")
 
         panels = sample_layout(rng, self.layout, scene.cfg, self.layout_cfg)
         scene.set_layout(panels)

@@ -62,8 +62,9 @@ class ManipulateEnv(BinEnv):
     pokes the object there (see :mod:`sadem.sim.primitive`). The goal is a graspable
     target pose (z axis up) chosen by the action type: ``poke`` tips it up near where it
     lies; ``flip`` stands it up against the nearest supporting panel.
-    Soft objects weaken the torque that the gripper applies, or yield under it as
-    compliant contacts, as ``soft_model`` says (:mod:`sadem.sim.stiffness`).
+    Soft objects weaken the torque that the gripper applies, yield under it as
+    compliant contacts, or deform as a flex body, as ``soft_model`` says
+    (:mod:`sadem.sim.stiffness`, :mod:`sadem.sim.flex`).
 
     ## Observation
     ``Dict``:
@@ -117,8 +118,11 @@ class ManipulateEnv(BinEnv):
     * ``stiffness``: ``rigid``, ``soft`` or ``mixed`` (half each).
     * ``soft_model``: how a soft object is soft, ``torque`` (default: the torque
       correction of Eq. 1 on rigid geometry), ``contact`` (its finger and panel contacts
-      become springs of ``k_s`` N/m) or ``both``; see :mod:`sadem.sim.stiffness`. It
-      sets ``scene.soft_model``: a ``scene`` config that says otherwise is refused.
+      become springs of ``k_s`` N/m), ``both``, or ``flex`` (a soft episode's box is a
+      deformable MuJoCo flex whose fingertip stiffness is ``k_s``: the slow reference,
+      single-box objects only, others refused by name; the pose is the vertices' rigid
+      fit, see :mod:`sadem.sim.flex`); see :mod:`sadem.sim.stiffness`. It sets
+      ``scene.soft_model``: a ``scene`` config that says otherwise is refused.
     * ``action_type``: ``poke``, ``flip`` or ``mixed`` (half each).
     * ``layout``: ``fixed`` or ``random``.
     * ``n_object_points``, ``n_env_points``: cloud sizes (256, 256).

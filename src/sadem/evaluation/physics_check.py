@@ -9,7 +9,9 @@ The episodes are drawn as in training: the env randomizes mass, floor friction, 
 scale, ``k_s`` of a soft object and (``layout="random"``) the panels per reset; only the
 object, its stiffness kind and the action type are pinned. One env runs every episode
 (its scene cache then compiles each object once). ``soft_model`` picks the stiffness
-model (:data:`sadem.sim.stiffness.SOFT_MODELS`).
+model (:data:`sadem.sim.stiffness.SOFT_MODELS`); under ``flex`` the soft episodes run
+on a deformable box (:mod:`sadem.sim.flex`, single-box objects only), about a hundred
+times slower than the other models.
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ def check_physics(
         progress: show progress bars.
         objects: an object set, an object name or a list (as ``ManipulateEnv`` takes).
         layout: panel layout, ``fixed`` or ``random``.
-        soft_model: ``torque``, ``contact`` or ``both``.
+        soft_model: ``torque``, ``contact``, ``both`` or ``flex``.
 
     Returns:
         ``{"rigid": {"poke": r, "flip": r}, "soft": {...}}`` over all episodes; with more
@@ -75,8 +77,8 @@ def check_physics(
         top-level rate is the mean of the per-object ones).
 
     Raises:
-        ValueError: ``seeds`` < 1, or an unknown object, layout or soft model (before
-            any episode runs).
+        ValueError: ``seeds`` < 1, an unknown object, layout or soft model, or under
+            ``flex`` an object without a flex version (before any episode runs).
     """
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")

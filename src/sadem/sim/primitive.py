@@ -19,7 +19,10 @@ meet ``c``. Physics runs in chunks of ``control_substeps`` between control ticks
 advances; for soft objects under the torque model (``SceneConfig.soft_model`` ``torque``
 or ``both``) the stiffness torque correction is refreshed from the contact forces every
 ``stiffness_substeps`` (20 ms). Compliant contacts (``contact``) need nothing here: the
-scene's contact pairs carry them (:meth:`~sadem.sim.scene.Scene.set_compliance`).
+scene's contact pairs carry them (:meth:`~sadem.sim.scene.Scene.set_compliance`), nor
+does a deformable flex box (``flex``, :mod:`sadem.sim.flex`). A flex scene steps at a
+shorter timestep; the substep counts are then scaled (:func:`substep_scale`) so that
+ticks, settle checks and durations stay the same in seconds.
 """
 
 from __future__ import annotations
@@ -95,7 +98,8 @@ def execute(
     contact[2] = max(contact[2], floor)
     pre = contact + cfg.precontact * normal
     pre[2] = max(pre[2], floor)
-    tick = cfg.control_substeps * m.opt.timestep
+    per = substep_scale(scene)
+    tick = cfg.control_substeps * per * m.opt.timestep
     substeps = 0
 
     if cfg.adhesive and not first_step:
@@ -120,8 +124,8 @@ def execute(
     # Soft objects refresh the stiffness torque more often than the mocap target moves
     # (under the torque model; compliant contacts need nothing here).
     soft = bool(np.isfinite(k_s)) and scene.cfg.soft_torque
-    chunk = cfg.stiffness_substeps if soft else cfg.control_substeps
-    chunks_per_tick = max(1, cfg.control_substeps // chunk)
+    chunk = (cfg.stiffness_substeps if soft else cfg.control_substeps) * per
+    chunks_per_tick = max(1, cfg.control_substeps * per // chunk)
     for target in _path(waypoints, speeds, tick):
         d.mocap_pos[scene.mocap_id] = target
         for _ in range(chunks_per_tick):
@@ -131,7 +135,8 @@ def execute(
         substeps += chunk * chunks_per_tick
         if on_tick is not None:
             on_tick()
-    d.xfrc_applied[scene.object_body] = 0.0
+    if soft:
+        d.xfrc_applied[scene.object_body] = 0.0
 
     if not cfg.adhesive:
         scene.park_gripper()
@@ -150,11 +155,19 @@ def _apply_stiffness(scene: Scene, k_s: float) -> None:
         d.xfrc_applied[scene.object_body, 3:] = 0.0
 
 
+def substep_scale(scene: Scene) -> int:
+    """Substeps of the scene per substep of the nominal timestep (``SceneConfig.timestep``):
+    1 for the rigid scene, 4 for a flex scene at 0.5 ms. The substep counts of
+    :class:`PrimitiveConfig` are multiplied by it, so ticks and checks keep their
+    durations in seconds."""
+    return max(1, int(round(scene.cfg.timestep / scene.model.opt.timestep)))
+
+
 def settle(scene: Scene, cfg: PrimitiveConfig = PrimitiveConfig()) -> int:
     """Step until the object is still at two checks ``settle_substeps`` apart, at most
     ``settle_time``; returns the substeps used."""
     m, d = scene.model, scene.data
-    chunk = cfg.settle_substeps
+    chunk = cfg.settle_substeps * substep_scale(scene)
     max_checks = int(np.ceil(cfg.settle_time / (chunk * m.opt.timestep)))
     still = 0
     for check in range(max_checks):

@@ -47,7 +47,9 @@ class SceneConfig:
     ``soft_model`` says how a soft object is soft (:data:`~sadem.sim.stiffness.SOFT_MODELS`,
     see :mod:`sadem.sim.stiffness`): ``"torque"`` (the torque correction of the push
     primitive), ``"contact"`` (compliant finger and panel contacts, compiled in as
-    explicit contact pairs) or ``"both"``.
+    explicit contact pairs), ``"both"``, or ``"flex"`` (a soft object is a deformable
+    MuJoCo flex, :class:`sadem.sim.flex.FlexScene`, with its own timestep and
+    integrator; rigid objects are this scene's rigid bodies as under every model).
     """
 
     timestep: float = 0.002
@@ -77,6 +79,11 @@ class SceneConfig:
     def soft_contacts(self) -> bool:
         """Whether soft objects get compliant finger and panel contacts."""
         return self.soft_model in ("contact", "both")
+
+    @property
+    def soft_flex(self) -> bool:
+        """Whether soft objects are deformable flex bodies (:mod:`sadem.sim.flex`)."""
+        return self.soft_model == "flex"
 
 
 @dataclass(frozen=True)
@@ -164,8 +171,12 @@ def principal_inertia(obj: ObjectSpec) -> tuple[np.ndarray, np.ndarray]:
     return moments, quat
 
 
-def build_spec(obj: ObjectSpec, cfg: SceneConfig = SceneConfig()) -> mujoco.MjSpec:
-    """The scene as an ``MjSpec`` with ``obj`` on a free joint."""
+def build_spec(
+    obj: ObjectSpec, cfg: SceneConfig = SceneConfig(), rigid_object: bool = True
+) -> mujoco.MjSpec:
+    """The scene as an ``MjSpec`` with ``obj`` on a free joint (``rigid_object=False``:
+    without it, for a deformable object added by :mod:`sadem.sim.flex`; the target's
+    see-through copy is there either way)."""
     spec = mujoco.MjSpec()
     spec.modelname = f"sadem_bin_{obj.name}"
     spec.option.timestep = cfg.timestep
@@ -262,7 +273,43 @@ def build_spec(obj: ObjectSpec, cfg: SceneConfig = SceneConfig()) -> mujoco.MjSp
         data=[0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0],
     )
 
-    body = world.add_body(name="object", pos=[0, 0, 0.2])
+    if rigid_object:
+        _add_rigid_object(spec, obj, cfg)
+    else:
+        # The ghost's meshes, which the rigid object would otherwise declare.
+        for k, part in enumerate(obj.parts):
+            if part.kind == "mesh":
+                spec.add_mesh(
+                    name=f"object_mesh_{k}",
+                    uservert=np.asarray(part.vertices, dtype=np.float64).ravel().tolist(),
+                )
+    # A see-through copy of the object that shows the target pose in renders only.
+    ghost = world.add_body(name="target_ghost", mocap=True, pos=[0, 0, -1])
+    for k, part in enumerate(obj.parts):
+        mesh = f"object_mesh_{k}" if part.kind == "mesh" else None
+        _add_part(
+            ghost,
+            part,
+            mesh,
+            rgba=[0.2, 0.45, 0.95, 0.3],
+            contype=0,
+            conaffinity=0,
+            mass=0.0,
+            density=0.0,
+        )
+    return spec
+
+
+OBJECT_RGBA = (0.9, 0.55, 0.2, 1.0)
+OBJECT_FRICTION = (0.5, 0.003, 0.0005)
+OBJECT_CONDIM = 4
+"""The object's colour and contact properties (the floor, panels and fingers have
+priority over them, so its friction and condim decide nothing against them)."""
+
+
+def _add_rigid_object(spec: mujoco.MjSpec, obj: ObjectSpec, cfg: SceneConfig) -> None:
+    """``obj`` as one rigid body on a free joint, with explicit pairs when compliant."""
+    body = spec.worldbody.add_body(name="object", pos=[0, 0, 0.2])
     body.add_freejoint(name="object_free")
     moments, axes = principal_inertia(obj)
     body.explicitinertial = True
@@ -282,29 +329,14 @@ def build_spec(obj: ObjectSpec, cfg: SceneConfig = SceneConfig()) -> mujoco.MjSp
             part,
             mesh,
             name=f"object_{k}",
-            rgba=[0.9, 0.55, 0.2, 1],
-            friction=[0.5, 0.003, 0.0005],
-            condim=4,
+            rgba=list(OBJECT_RGBA),
+            friction=list(OBJECT_FRICTION),
+            condim=OBJECT_CONDIM,
             mass=0.0,
             density=0.0,
         )
     if cfg.soft_contacts:
         _add_object_pairs(spec, cfg, len(obj.parts))
-    # A see-through copy of the object that shows the target pose in renders only.
-    ghost = world.add_body(name="target_ghost", mocap=True, pos=[0, 0, -1])
-    for k, part in enumerate(obj.parts):
-        mesh = f"object_mesh_{k}" if part.kind == "mesh" else None
-        _add_part(
-            ghost,
-            part,
-            mesh,
-            rgba=[0.2, 0.45, 0.95, 0.3],
-            contype=0,
-            conaffinity=0,
-            mass=0.0,
-            density=0.0,
-        )
-    return spec
 
 
 def _add_object_pairs(spec: mujoco.MjSpec, cfg: SceneConfig, n_parts: int) -> None:
@@ -356,14 +388,22 @@ class Scene:
     def __init__(self, obj: ObjectSpec, cfg: SceneConfig = SceneConfig()):
         self.obj = obj
         self.cfg = cfg
-        self.model = build_spec(obj, cfg).compile()
+        self.model = self._compile()
         self.data = mujoco.MjData(self.model)
+        self._bind_world()
+        self._bind_object()
+
+    def _compile(self) -> mujoco.MjModel:
+        """The compiled world (a subclass may build the object otherwise)."""
+        return build_spec(self.obj, self.cfg).compile()
+
+    def _bind_world(self) -> None:
+        """Handles of everything but the object: floor, panels, gripper, targets."""
         m = self.model
         self.floor_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self.panel_geoms = [
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"panel_{i}") for i in range(4)
         ]
-        self.object_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
         self.gripper_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper")
         self.mocap_id = m.body_mocapid[
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper_target")
@@ -371,32 +411,40 @@ class Scene:
         self.ghost_id = m.body_mocapid[
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "target_ghost")
         ]
-        joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
-        self.object_qpos = slice(m.jnt_qposadr[joint], m.jnt_qposadr[joint] + 7)
-        self.object_qvel = slice(m.jnt_dofadr[joint], m.jnt_dofadr[joint] + 6)
         gx = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "gripper_x")
         self.gripper_qpos = slice(m.jnt_qposadr[gx], m.jnt_qposadr[gx] + 3)
         self.gripper_qvel = slice(m.jnt_dofadr[gx], m.jnt_dofadr[gx] + 3)
-        self.object_geoms = np.flatnonzero(m.geom_bodyid == self.object_body)
         self.gripper_geoms = np.flatnonzero(
             (m.geom_bodyid == self.gripper_body) & (m.geom_contype > 0)
         )
-        # Lookup tables: geom id -> is object / is gripper (np.isin is too slow per tick).
-        self._is_object = np.zeros(m.ngeom, dtype=bool)
-        self._is_object[self.object_geoms] = True
+        # Lookup table: geom id -> is gripper (np.isin is too slow per tick).
         self._is_gripper = np.zeros(m.ngeom, dtype=bool)
         self._is_gripper[self.gripper_geoms] = True
-        self.nominal_mass = float(m.body_mass[self.object_body])
-        self.nominal_inertia = m.body_inertia[self.object_body].copy()
-        # Beyond this fingertip-to-centre distance the gripper cannot touch the object.
-        self.reach = (
-            float(np.linalg.norm(obj.hull_vertices, axis=1).max()) + cfg.finger_radius + 0.01
-        )
         self.panels: tuple[Panel, ...] = ()
         # Bodies of each explicit pair's two geoms, (npair, 2): none unless the scene
         # was built with compliant contacts.
         self._pair_bodies = np.stack(
             [m.geom_bodyid[m.pair_geom1], m.geom_bodyid[m.pair_geom2]], axis=1
+        )
+
+    def _bind_object(self) -> None:
+        """Handles of the rigid object: its body, free joint, geoms and nominal mass."""
+        m = self.model
+        self.object_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+        joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
+        self.object_qpos = slice(m.jnt_qposadr[joint], m.jnt_qposadr[joint] + 7)
+        self.object_qvel = slice(m.jnt_dofadr[joint], m.jnt_dofadr[joint] + 6)
+        self.object_geoms = np.flatnonzero(m.geom_bodyid == self.object_body)
+        # Lookup table: geom id -> is object.
+        self._is_object = np.zeros(m.ngeom, dtype=bool)
+        self._is_object[self.object_geoms] = True
+        self.nominal_mass = float(m.body_mass[self.object_body])
+        self.nominal_inertia = m.body_inertia[self.object_body].copy()
+        # Beyond this fingertip-to-centre distance the gripper cannot touch the object.
+        self.reach = (
+            float(np.linalg.norm(self.obj.hull_vertices, axis=1).max())
+            + self.cfg.finger_radius
+            + 0.01
         )
 
     def set_layout(self, panels: tuple[Panel, ...]) -> None:

@@ -41,16 +41,39 @@ Soft models (``SceneConfig.soft_model``, one of :data:`SOFT_MODELS`):
   yields until the finger rides over it, the mechanism of Fig. 2(a), and a soft poke
   fails as in the paper's Table 2.
 * ``"both"``: the two together.
+* ``"flex"``: the reference, no stiffness model at all: a soft object is a deformable
+  MuJoCo ``flexcomp`` box (:mod:`sadem.sim.flex`, single-box objects only) whose
+  fingertip stiffness is ``k_s`` (Young's modulus from a simulated fingertip press:
+  1.1-5.4 kPa for 40-160 N/m on the box), damped as a viscoelastic foam (Kelvin-Voigt,
+  retardation time 0.01 s). It dents where it is pushed, softer at its edges than at
+  its face centres, and sags under its weight; Euler at 0.5 ms, about 2 env steps/s.
 
-Measured (``sadem check-physics --seeds 40 --soft-model ...``, README): the rigid rates
-are the same under every model (the pairs are rigid while ``k_s = inf``); a soft poke
-fails far more often with compliant contacts than with the torque correction, and
-neither model makes the flip work on soft objects where the poke fails. The flip that
-this box allows (a tip toward a panel from one box height away, caught by the panel)
-turns the box about the same edge with the same push as a poke does, so any model that
-weakens the push weakens both alike. Eq. 2's flip, with arm ``d = l`` against a weight
-arm ``l / 2``, reads as a lift of the object's far end about its panel-side edge, which
-closed, low-friction fingers cannot do to a box lying on a flat floor.
+Measured (``sadem check-physics --seeds 40 --soft-model M --json``, the same 40 seeds
+per cell, MuJoCo 4.0.1, README), rigid poke / flip and soft poke / flip:
+
+* ``torque``: 1.00 / 0.90, 0.62 / 0.40;
+* ``contact``: 1.00 / 0.90, 0.05 / 0.03;
+* ``flex``: 1.00 / 0.90, 0.00 / 0.00 (about 7 minutes).
+
+The rigid rates are the same under every model (the pairs are rigid while
+``k_s = inf``; under ``flex`` a rigid episode is the rigid scene itself). The soft
+rates of ``flex`` agree with compliant contacts within 0.05 and disagree with the torque
+correction by 0.62 (poke) and 0.40 (flip). The flex box shows why: a push near its top
+edge dents the edge, the contact normal tilts up and the finger rides over it (Fig.
+2(a)) with about 1 N where a rigid box takes 3 N and tips; a torque correction on rigid
+geometry keeps the edge where it is and only scales the torque, so it overstates what
+a poke or this flip can do to a soft box. Of the fast models, ``contact`` is the one the
+reference supports. The reference errs the other way, if anything: its coarse mesh makes
+edges softer than a real block's, and the same poke (finger 6.2 cm up, on the flat box)
+does not stand it up at 250-600 N/m either, nor at 160 N/m on a mesh of 4 x 2 x 2 cells
+(under MuJoCo's ``discrete`` integrator); so its 0.00 is a lower bound for boxes of
+these fingertip stiffnesses. No model makes the flip work on soft objects where the
+poke fails. The flip that this box allows (a tip toward a panel from one box height
+away, caught by the panel) turns the box about the same edge with the same push as a
+poke does, so any model that weakens the push weakens both alike. Eq. 2's flip, with
+arm ``d = l`` against a weight arm ``l / 2``, reads as a lift of the object's far end
+about its panel-side edge, which closed, low-friction fingers cannot do to a box lying
+on a flat floor.
 
 Constants (``StiffnessRange``): soft ``k_s`` is drawn log-uniformly from
 ``[40, 160] N/m``, the range of household foam and stuffed objects (a kitchen
@@ -66,9 +89,9 @@ import numpy as np
 
 RIGID_K = float("inf")
 
-SOFT_MODELS = ("torque", "contact", "both")
+SOFT_MODELS = ("torque", "contact", "both", "flex")
 """How a soft object is soft in simulation: the torque correction, compliant contacts,
-or both (see the module docstring)."""
+both, or a deformable flex body (see the module docstring)."""
 
 
 @dataclass(frozen=True)
