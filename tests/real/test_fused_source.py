@@ -1,3 +1,4 @@
+import mujoco
 import numpy as np
 import pytest
 
@@ -105,3 +106,46 @@ def test_the_env_observes_through_its_twin():
         source.close()
         env.close()
         reference.close()
+
+
+def test_the_tracked_twin_indexes_points_through_icp_and_scores_it():
+    env = ManipulateEnv(objects="single", stiffness="rigid", action_type="poke")
+    source = attach_twin(env, tracked=True)
+    try:
+        obs, _ = env.reset(seed=1)
+        obs, *_ = env.step(np.array([0.0, 1.0, 0.0, 0.0], dtype=np.float32))
+        assert len(source.errors) == 2
+        mm, deg = np.array(source.errors).T
+        # Started 2 cm and 10 degrees off, ICP converges onto the box.
+        assert mm.max() < 2.0 and deg.max() < 3.0
+        # The goal flow of each observed point is that of its surface sample at the
+        # ICP pose: the same sample as at the true pose for nearly every point (a point
+        # about midway between two samples, or on an edge, may snap to the other one).
+        base = env.unwrapped
+        current, target = base._current_pose(), base.target
+        samples = base._points_local
+        local = (obs["object_points"] - current.pos) @ current.rot
+        idx = cKDTree(samples).query(local)[1]
+        expected = samples[idx] @ target.rot.T + target.pos - obs["object_points"]
+        gaps = np.linalg.norm(obs["goal_flow"] - expected, axis=1)
+        assert np.mean(gaps < 1e-4) > 0.85 and gaps.max() < 0.03
+    finally:
+        source.close()
+        env.close()
+
+
+def test_the_tracked_twin_keeps_the_last_view_when_the_object_leaves_it():
+    env = ManipulateEnv(objects="single", stiffness="rigid", action_type="poke")
+    source = attach_twin(env, tracked=True)
+    try:
+        env.reset(seed=2)
+        scene = env.unwrapped._scene
+        pos, quat = scene.object_pose()
+        scene.set_object_pose(np.array([2.0, 2.0, 0.1]), quat)
+        mujoco.mj_forward(scene.model, scene.data)
+        before = source.lost_views
+        env.unwrapped._observe()
+        assert source.lost_views == before + 1
+    finally:
+        source.close()
+        env.close()

@@ -15,7 +15,7 @@ from sadem.agents.hybrid import (
     OBJECT_FRAME,
     ObservationSpec,
 )
-from sadem.nets.pointnet2 import CPU, PAPER, PointNet2Config
+from sadem.nets.pointnet2 import CPU, MID, PAPER, PointNet2Config
 
 
 @dataclass(frozen=True)
@@ -170,6 +170,19 @@ PRESETS: dict[str, AgentConfig] = {
         ),
         actor_hidden=(32,),
         critic_hidden=(32,),
+        n_object_points=128,
+        n_env_points=128,
+        spec=replace(LOW_LEVEL_SPEC, frame=OBJECT_FRAME),
+    ),
+    # cpu-object at twice the width (the MID backbone, two hidden layers of 64).
+    "mid-object": AgentConfig(
+        name="mid-object",
+        backbone=replace(
+            MID,
+            sa=(replace(MID.sa[0], radius=0.5), replace(MID.sa[1], radius=1.5)),
+        ),
+        actor_hidden=(64, 64),
+        critic_hidden=(64, 64),
         n_object_points=128,
         n_env_points=128,
         spec=replace(LOW_LEVEL_SPEC, frame=OBJECT_FRAME),

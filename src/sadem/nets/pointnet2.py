@@ -117,7 +117,18 @@ CPU = PointNet2Config(
     fp=((64,), (32,), (32,)),
 )
 
-BACKBONES: dict[str, PointNet2Config] = {"paper": PAPER, "cpu": CPU}
+# The cpu backbone at twice the width (~4x the multiply-adds, ~80 k parameters, 64-d per
+# point): between cpu and paper, for the question whether capacity limits the cpu agent.
+MID = PointNet2Config(
+    sa=(
+        SetAbstractionConfig(ratio=0.125, radius=0.1, k=8, mlp=(32, 64)),
+        SetAbstractionConfig(ratio=0.25, radius=0.3, k=16, mlp=(64, 128)),
+    ),
+    global_mlp=(128,),
+    fp=((128,), (64,), (64,)),
+)
+
+BACKBONES: dict[str, PointNet2Config] = {"paper": PAPER, "mid": MID, "cpu": CPU}
 
 
 def square_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
