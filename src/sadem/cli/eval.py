@@ -162,6 +162,9 @@ def _eval_low(args: argparse.Namespace) -> int:
     twin = None
     try:
         if args.clouds == "twin":
+            from sadem.cli.real import require_twin
+
+            require_twin()
             from sadem.real.source import attach_twin
 
             twin = attach_twin(env, seed=args.seed, tracked=True)

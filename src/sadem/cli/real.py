@@ -87,6 +87,17 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     calibrate.set_defaults(func=_calibrate)
 
 
+def require_twin() -> None:
+    """Import the real pipeline's parts, or say which extra installs them."""
+    try:
+        import sadem.real.run  # noqa: F401
+    except ImportError as exc:
+        raise OSError(
+            f"the real pipeline needs the twin extra (pip install 'sadem[twin]': Open3D, "
+            f"mink): {exc}"
+        ) from exc
+
+
 def _serials(text: str | None) -> dict[str, str]:
     if not text:
         raise ValueError("--rig kinect needs --serials NAME=SERIAL,... (one per camera)")
@@ -153,6 +164,7 @@ def _cell(args: argparse.Namespace, obj):
 def _run(args: argparse.Namespace) -> int:
     import dataclasses
 
+    require_twin()
     import numpy as np
     from tqdm import tqdm
 
@@ -199,6 +211,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
+    require_twin()
     from sadem.real.cameras import kinect_calibration, sim_calibration
 
     if args.rig == "sim":

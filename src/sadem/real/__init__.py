@@ -1,9 +1,12 @@
-"""The real robot's perception and its simulated twin (paper Sec. V-C): calibrated depth
-cameras (:mod:`~sadem.real.cameras`: the Azure Kinect DK rig and a MuJoCo-rendered one
-with the sensor's noise), fusion, segmentation and ICP tracking on Open3D
-(:mod:`~sadem.real.perception`), and a point-cloud source for the envs
-(:mod:`~sadem.real.source`).
+"""The real robot and its simulated twin (paper Sec. V-C): calibrated depth cameras
+(:mod:`~sadem.real.cameras`: the Azure Kinect DK rig and a MuJoCo-rendered one with the
+sensor's noise), fusion, segmentation and ICP tracking on Open3D
+(:mod:`~sadem.real.perception`), a global start for ICP and pose comparisons up to an
+object's symmetries (:mod:`~sadem.real.localization`), a point-cloud source for the envs
+(:mod:`~sadem.real.source`), the arm (:mod:`~sadem.real.robot`, :mod:`~sadem.real.ur5e`)
+and the pipeline over all of them (:mod:`~sadem.real.run`).
 
-Needs the ``twin`` extra (``pip install sadem[twin]``: Open3D); the real cameras also
-need ``pyk4a``. Nothing outside this package imports it.
+Needs the ``twin`` extra (``pip install sadem[twin]``: Open3D, mink); the real cameras
+also need ``pyk4a``, the real arm ``ur-rtde``. Only the CLI imports it, when a command
+asks for it.
 """
