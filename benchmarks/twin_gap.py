@@ -7,7 +7,9 @@ the meshes at the true pose. This script mixes the two, on the same seeded episo
 * ``mesh``: object and env clouds from the meshes;
 * ``twin``: both from the rig (ICP-indexed object cloud);
 * ``twin-object``: the rig's object cloud (ICP-indexed), the meshes' env cloud;
-* ``twin-env``: the meshes' object cloud, the rig's env cloud.
+* ``twin-env``: the meshes' object cloud, the rig's env cloud;
+* ``twin-model``: the rig's env cloud and ICP pose, the object model's samples at that
+  pose (``sadem eval low --clouds twin-model``).
 
     MUJOCO_GL=osmesa OMP_NUM_THREADS=1 python benchmarks/twin_gap.py \\
         --variants twin-object twin-env --episodes 30 --seed 2000000
@@ -29,7 +31,7 @@ from sadem.real.source import attach_twin
 from sadem.sim.perception import MeshSurfaceSource
 from sadem.training.run import MANIPULATE, RunConfig, env_factory
 
-VARIANTS = ("mesh", "twin", "twin-object", "twin-env")
+VARIANTS = ("mesh", "twin", "twin-object", "twin-env", "twin-model")
 
 
 class Mixed:
@@ -73,7 +75,8 @@ def main() -> None:
         mesh = base.source
         twin = None
         if variant != "mesh":
-            twin = attach_twin(env, seed=args.seed, tracked=True)
+            observe = "model" if variant == "twin-model" else "fused"
+            twin = attach_twin(env, seed=args.seed, tracked=True, observe=observe)
             if variant == "twin-object":
                 base.source = Mixed(twin, mesh)
             elif variant == "twin-env":

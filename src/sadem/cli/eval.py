@@ -49,9 +49,10 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     low.add_argument(
         "--clouds",
         default="mesh",
-        choices=("mesh", "twin"),
+        choices=("mesh", "twin", "twin-model"),
         help="observations: mesh (surface samples at the true pose) | twin (the real rig's "
-        "simulated cameras, fused and segmented, indexed through ICP tracking)",
+        "simulated cameras, fused and segmented, indexed through ICP tracking) | twin-model "
+        "(the twin's env cloud and ICP pose, the object model's samples at that pose)",
     )
     low.add_argument("--json", action="store_true", help="print one JSON object")
     low.add_argument("--env", default=None, help=argparse.SUPPRESS)
@@ -161,13 +162,14 @@ def _eval_low(args: argparse.Namespace) -> int:
     env = env_factory(run, agent)()
     twin = None
     try:
-        if args.clouds == "twin":
+        if args.clouds != "mesh":
             from sadem.cli.real import require_twin
 
             require_twin()
             from sadem.real.source import attach_twin
 
-            twin = attach_twin(env, seed=args.seed, tracked=True)
+            observe = "model" if args.clouds == "twin-model" else "fused"
+            twin = attach_twin(env, seed=args.seed, tracked=True, observe=observe)
         result = evaluate(policy, env, args.episodes, args.seed, progress=not args.json)
         if args.video is not None:
             films = _film(env, policy, args, min(args.video_episodes, args.episodes))

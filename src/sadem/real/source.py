@@ -38,7 +38,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sadem.core.geometry import Pose, axis_angle, mat_to_quat
-from sadem.core.types import PLANE, WALL
+from sadem.core.types import PLANE, WALL, check_choice
 from sadem.envs.manipulate import ManipulateEnv
 from sadem.real.cameras import KINECT_NOISE, CameraRig, KinectNoise, SimRig
 from sadem.real.localization import follow, symmetric_angle, symmetries
@@ -50,10 +50,13 @@ from sadem.real.perception import (
     perceive,
 )
 from sadem.sim.objects import ObjectSpec
-from sadem.sim.perception import CAMERAS, SurfaceSamples
+from sadem.sim.perception import CAMERAS, MeshSurfaceSource, SurfaceSamples
 from sadem.sim.scene import Panel, Scene
 
-__all__ = ["FusedCloudSource", "TrackedCloudSource", "attach_twin"]
+__all__ = ["OBSERVE", "FusedCloudSource", "TrackedCloudSource", "attach_twin"]
+
+OBSERVE = ("fused", "model")
+"""What a :class:`TrackedCloudSource` returns as the object's points (see there)."""
 
 
 class FusedCloudSource:
@@ -150,6 +153,11 @@ class TrackedCloudSource(FusedCloudSource):
     orientation error up to the object's symmetries (degrees) against the truth that
     the env passes. A capture with no object in view (it left the bin, or lies flat
     against a panel) within an episode reuses the last one, counted in ``lost_views``.
+
+    ``observe``: the object points the env gets, ``fused`` (the capture's own points and
+    normals) or ``model`` (the object model's visible surface samples at the ICP pose,
+    as the simulator samples them at the true pose: the camera then only locates the
+    object, and the agent sees what it was trained on).
     """
 
     def __init__(
@@ -160,10 +168,13 @@ class TrackedCloudSource(FusedCloudSource):
         start_shift: float = 0.02,
         start_angle: float = 10.0,
         relocate_fitness: float = 0.9,
+        observe: str = "fused",
         seed: int = 0,
         **kwargs: object,
     ):
         super().__init__(rig, **kwargs)
+        check_choice("observe", observe, OBSERVE)
+        self.observe = observe
         self.current_object = current_object
         self.start_shift = start_shift
         self.start_angle = start_angle
@@ -217,6 +228,9 @@ class TrackedCloudSource(FusedCloudSource):
                 float(np.rad2deg(symmetric_angle(pose, truth, self._symmetries))),
             )
         )
+        if self.observe == "model":
+            model = MeshSurfaceSource(self.n_object_points, self.n_env_points)
+            return model.object_cloud(samples, pose.pos, pose.rot, rng)
         m, n = len(cloud.object_points), self.n_object_points
         pick = rng.choice(m, size=n, replace=m < n)
         points = cloud.object_points[pick].astype(np.float64)
@@ -237,11 +251,13 @@ def attach_twin(
     seed: int = 0,
     config: PerceptionConfig | None = None,
     tracked: bool = False,
+    observe: str = "fused",
 ) -> FusedCloudSource:
     """Make ``env`` observe through the simulated camera rig: a :class:`SimRig` that
     renders the env's current scene (whichever object and scale its episode drew),
     wrapped in a :class:`FusedCloudSource` of the env's cloud sizes (with ``tracked``, a
-    :class:`TrackedCloudSource`: indexed through ICP), installed as ``env.source`` and
+    :class:`TrackedCloudSource`: indexed through ICP, returning ``observe`` points),
+    installed as ``env.source`` and
     returned. Close it when done (``source.close()``: the rig holds OpenGL contexts).
     """
     base = env.unwrapped
@@ -260,7 +276,7 @@ def attach_twin(
     }
     if tracked:
         source: FusedCloudSource = TrackedCloudSource(
-            rig, lambda: base._obj_scaled, seed=seed, **sizes
+            rig, lambda: base._obj_scaled, observe=observe, seed=seed, **sizes
         )
     else:
         source = FusedCloudSource(rig, **sizes)
