@@ -149,3 +149,23 @@ def test_the_tracked_twin_keeps_the_last_view_when_the_object_leaves_it():
     finally:
         source.close()
         env.close()
+
+
+def test_the_model_view_puts_the_objects_samples_at_the_icp_pose():
+    env = ManipulateEnv(objects="single", stiffness="rigid", action_type="poke")
+    source = attach_twin(env, tracked=True, observe="model")
+    try:
+        obs, _ = env.reset(seed=1)
+        base = env.unwrapped
+        current = base._current_pose()
+        local = (obs["object_points"] - current.pos) @ current.rot
+        # Every point is a surface sample placed by the ICP pose, a fraction of a
+        # millimetre from where the true pose puts that sample.
+        gaps = cKDTree(base._points_local).query(local)[0]
+        assert gaps.max() < 0.002
+        assert len(source.errors) == 1 and source.errors[0][0] < 2.0
+    finally:
+        source.close()
+        env.close()
+    with pytest.raises(ValueError, match="observe"):
+        attach_twin(ManipulateEnv(), tracked=True, observe="depth")

@@ -139,6 +139,7 @@ def test_dry_run_on_the_ur_prints_the_plan_and_connects_to_nothing(tmp_path, cap
         (["--rig", "kinect"], "--rig kinect needs --calibration"),
         (["--object", "teapot"], "teapot"),
         (["--clouds", "lidar"], "lidar"),
+        (["--observe", "depth"], "depth"),
     ],
 )
 def test_bad_real_run_arguments_are_named(argv, message, tmp_path, capsys):

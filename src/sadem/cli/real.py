@@ -64,6 +64,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="the twin's observations: twin (fused noisy clouds + ICP) | mesh (mesh "
         "samples at the true pose: the perception gap's reference)",
     )
+    run.add_argument(
+        "--observe",
+        default="model",
+        help="the object points the agent gets: model (the object's samples at the ICP "
+        "pose) | fused (the cameras' points)",
+    )
     run.add_argument("--max-steps", type=positive_int, default=10, help="pushes per episode")
     run.add_argument("--film", action="store_true", help="a GIF of the twin per episode")
     run.add_argument(
@@ -175,7 +181,9 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError(f"--clouds must be one of {list(CLOUDS)}, got {args.clouds!r}")
     obj = get_object(args.object)
     policy, sizes, source = _policy(args)
-    cfg = RunConfig(max_steps=1 if args.dry_run else args.max_steps, film=args.film)
+    cfg = RunConfig(
+        max_steps=1 if args.dry_run else args.max_steps, film=args.film, observe=args.observe
+    )
     if sizes is not None:
         cfg = dataclasses.replace(cfg, n_object_points=sizes[0], n_env_points=sizes[1])
     cell = _cell(args, obj)

@@ -84,6 +84,7 @@ from sadem.real.robot import (
     Waypoint,
     bin_world,
 )
+from sadem.real.source import OBSERVE
 from sadem.sim.objects import ObjectSpec
 from sadem.sim.perception import CAMERAS, MeshSurfaceSource, SurfaceSamples, sample_surface
 from sadem.sim.primitive import PrimitiveConfig
@@ -133,7 +134,10 @@ class RunConfig:
     :func:`~sadem.real.localization.locate`, which also runs when tracking from the last
     pose fits less than ``relocate_fitness``; ``film``: write a GIF of the twin (a frame
     every ``film_every`` control ticks); ``push``: the arm's primitive
-    (:data:`TWIN_PUSH`).
+    (:data:`TWIN_PUSH`); ``observe``: the object points the policy gets, ``model`` (the
+    object model's visible samples at the ICP pose: the agents were trained on mesh
+    samples, and the fused points cost the shipped agent most of its success, see the
+    README) or ``fused`` (the capture's own points).
     """
 
     max_steps: int = 10
@@ -145,6 +149,7 @@ class RunConfig:
     contact_force: float = 0.1
     locate_yaws: int = 12
     relocate_fitness: float = 0.9
+    observe: str = "model"
     film: bool = False
     film_every: int = 10
     task: TaskConfig = TaskConfig()
@@ -155,6 +160,7 @@ class RunConfig:
     def __post_init__(self) -> None:
         if min(self.max_steps, self.n_object_points, self.n_env_points, self.locate_yaws) < 1:
             raise ValueError(f"step and point counts must be >= 1, got {self}")
+        check_choice("observe", self.observe, OBSERVE)
         if not (self.press_step > 0 and self.press_speed > 0 and self.contact_force > 0):
             raise ValueError("press_step, press_speed and contact_force must be > 0")
 
@@ -482,10 +488,13 @@ class _Eyes:
             return pose, points, normals, env_points, env_labels
         cloud = self._perceive()
         pose = follow(self.tracker, cloud, self.obj, cfg.relocate_fitness, cfg.locate_yaws)[0]
+        env_points, env_labels = _env_cloud(cloud, cfg, rng)
+        if cfg.observe == "model":
+            _, points, normals = self.mesh.object_cloud(self.samples, pose.pos, pose.rot, rng)
+            return pose, points, normals, env_points, env_labels
         pick = _draw(cfg.n_object_points, len(cloud.object_points), rng)
         points = cloud.object_points[pick].astype(np.float64)
         normals = cloud.object_normals[pick].astype(np.float64)
-        env_points, env_labels = _env_cloud(cloud, cfg, rng)
         return pose, points, normals, env_points, env_labels
 
 
