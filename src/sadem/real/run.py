@@ -57,7 +57,7 @@ from typing import Any, Protocol
 import mujoco
 import numpy as np
 
-from sadem.core.geometry import Pose
+from sadem.core.geometry import Pose, mat_to_quat
 from sadem.core.io import atomic_path, atomic_write_text
 from sadem.core.types import ACTION_TYPES, PLANE, WALL, check_choice
 from sadem.envs.base import WORLD_BOUND
@@ -444,6 +444,28 @@ def _env_cloud(cloud: FusedCloud, cfg: RunConfig, rng: np.random.Generator):
     return cloud.env_points[pick], cloud.env_labels[pick]
 
 
+def _decide(
+    obj: ObjectSpec,
+    pose: Pose,
+    rotations: np.ndarray,
+    panels: tuple[Panel, ...],
+    action_type: str,
+    task: TaskConfig,
+) -> tuple[Pose, Pose]:
+    """The labelling of ``pose`` (one per symmetry of the object) and the suggested
+    target of ``action_type`` from it that keeps the target's centre farthest inside the
+    panels. A box located up to a half turn has two ways to tip up in place, over
+    opposite edges; the one toward a nearby panel would push it into the panel."""
+    best = None
+    for r in rotations:
+        labelled = Pose(pose.pos, mat_to_quat(pose.rot @ r))
+        target = suggested_pose(obj, labelled, panels, action_type, task)
+        clearance = min(float(panel.distance(target.pos[:2])) for panel in panels)
+        if best is None or clearance > best[0] + 1e-6:
+            best = (clearance, labelled, target)
+    return best[1], best[2]
+
+
 class _Eyes:
     """What the robot sees, step by step: the rig's fused capture with the object's pose
     from ICP (``clouds="twin"``; on hardware always), or the simulator's mesh samples
@@ -457,6 +479,7 @@ class _Eyes:
         self.tracker = IcpTracker(self.samples, cameras=np.asarray(CAMERAS))
         self.mesh = MeshSurfaceSource(cfg.n_object_points, cfg.n_env_points, cfg.wall_fraction)
         self.capture: FusedCloud | None = None
+        self.labelling = np.eye(3)
 
     def _perceive(self) -> FusedCloud:
         rig = self.cell.rig
@@ -477,12 +500,23 @@ class _Eyes:
         points = cloud.object_points.astype(np.float64)
         return Pose(found.pos, found.quat), points, cloud.object_normals.astype(np.float64)
 
+    def relabel(self, pose: Pose) -> None:
+        """Go on from ``pose``, one of the object's symmetric labellings of the pose now."""
+        self.labelling = pose.rot.T @ self._raw().rot
+        if self.clouds == "twin":
+            self.tracker.reset(pose.pos, pose.quat)
+
+    def _raw(self) -> Pose:
+        return self.cell.truth()[0] if self.clouds == "mesh" else Pose(*self.tracker.pose)
+
     def look(self) -> tuple[Pose, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Pose, object points and normals ``(N_o, 3)``, env points ``(N_e, 3)`` and
         labels ``(N_e,)`` now, in the low-level policy's cloud sizes."""
         cfg, rng = self.cfg, self.rng
         if self.clouds == "mesh":
-            pose = self.cell.truth()[0]
+            truth = self.cell.truth()[0]
+            # The same labelling of the true pose as decided on (see relabel).
+            pose = Pose(truth.pos, mat_to_quat(truth.rot @ self.labelling.T))
             _, points, normals = self.mesh.object_cloud(self.samples, pose.pos, pose.rot, rng)
             env_points, env_labels = self.mesh.env_cloud(self.cell.panels, rng)
             return pose, points, normals, env_points, env_labels
@@ -589,7 +623,10 @@ def run_episode(
         known = record.k_s if truth is not None else k_est
         record.stiffness = "rigid" if np.isinf(known) else "soft"
         action_type = "poke" if np.isinf(k_est) else "flip"
-        target = suggested_pose(obj, pose, cell.panels, action_type, cfg.task)
+        # The presses may have nudged the object: decide from where it lies now.
+        pose, points, normals, env_points, env_labels = eyes.look()
+        pose, target = _decide(obj, pose, rotations, cell.panels, action_type, cfg.task)
+        eyes.relabel(pose)
         record.action_type = action_type
         record.target_pos = target.pos.round(4).tolist()
         record.target_quat = target.quat.round(4).tolist()
@@ -598,7 +635,6 @@ def run_episode(
             f"episode {episode}: {record.stiffness} {obj.name}, k_s estimate "
             f"{k_est:.0f} N/m from presses of {np.round(forces, 2).tolist()} N -> {action_type}"
         )
-        pose, points, normals, env_points, env_labels = eyes.look()
         for step in range(cfg.max_steps):
             s0 = time.perf_counter()
             obs = _observation(
