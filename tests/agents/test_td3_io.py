@@ -42,9 +42,11 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
         load_checkpoint(tmp_path / "m.zip", "paper")
 
 
-def test_shipped_checkpoints_of_the_earlier_format_still_load():
-    for name in ("single", "cuboid"):
-        loaded = load_checkpoint(shipped_low_level(name), "cpu")
+def test_shipped_checkpoints_load_with_their_presets():
+    # low_single is of the earlier format (no sadem.json: the legacy path), low_cuboid
+    # of the current one.
+    for name, preset in (("single", "cpu"), ("cuboid", "cpu-object")):
+        loaded = load_checkpoint(shipped_low_level(name), preset)
         assert loaded.meta.trained_on["objects"] == name
         assert isinstance(loaded.model, HybridTD3)
 
