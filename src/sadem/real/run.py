@@ -117,9 +117,10 @@ CLOUDS = ("twin", "mesh")
 
 TWIN_PUSH = PushConfig.from_primitive(PrimitiveConfig(), approach_speed=0.2)
 """The arm's push: the simulated primitive's distances and its 0.2 m/s push (the
-policies were trained on it: at :class:`~sadem.real.robot.PushConfig`'s 0.03 m/s the
-scripted rigid pokes succeed far less often in the twin), with the approach at 0.2 m/s
-instead of 0.4 (under :class:`~sadem.real.robot.Limits`' 0.25 m/s)."""
+policies were trained on it; at :class:`~sadem.real.robot.PushConfig`'s 0.03 m/s no
+episode of a short check in the twin succeeded, scripted or agent, against 5 of 10
+scripted rigid ones at 0.2 m/s), with the approach at 0.2 m/s instead of 0.4 (under
+:class:`~sadem.real.robot.Limits`' 0.25 m/s)."""
 
 
 @dataclass(frozen=True)
