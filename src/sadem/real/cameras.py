@@ -662,19 +662,10 @@ class AzureKinectRig:
         self.sync_tolerance = sync_tolerance
         self.timeout_ms = timeout_ms
         self.max_tries = max_tries
-        by_serial = {}
-        for device_id in range(pyk4a.connected_device_count()):
-            device = pyk4a.PyK4A(device_id=device_id)
-            device.open()
-            by_serial[device.serial] = device_id
-            device.close()
+        by_serial = _device_ids(pyk4a)
         self._devices = []
         for k, name in enumerate(calibration.names):
-            if serials[name] not in by_serial:
-                raise ValueError(
-                    f"camera {name!r}: no connected Azure Kinect has serial {serials[name]!r} "
-                    f"(connected: {sorted(by_serial)})"
-                )
+            device_id = _device_id(by_serial, name, serials[name])
             mode = pyk4a.WiredSyncMode.MASTER if k == 0 else pyk4a.WiredSyncMode.SUBORDINATE
             config = pyk4a.Config(
                 color_resolution=pyk4a.ColorResolution.RES_720P,
@@ -684,7 +675,7 @@ class AzureKinectRig:
                 depth_delay_off_color_usec=k * stagger_us,
                 subordinate_delay_off_master_usec=0,
             )
-            self._devices.append(pyk4a.PyK4A(config=config, device_id=by_serial[serials[name]]))
+            self._devices.append(pyk4a.PyK4A(config=config, device_id=device_id))
         for device in self._devices[1:] + self._devices[:1]:
             device.start()
 
@@ -761,22 +752,12 @@ def kinect_calibration(
     missing = [name for name in serials if name not in poses]
     if missing:
         raise ValueError(f"extrinsics file {str(extrinsics)!r} has no pose for {missing}")
-    by_serial = {}
-    for device_id in range(pyk4a.connected_device_count()):
-        device = pyk4a.PyK4A(device_id=device_id)
-        device.open()
-        by_serial[device.serial] = device_id
-        device.close()
+    by_serial = _device_ids(pyk4a)
     width, height = NFOV_BINNED[:2]
     cameras = []
     for name, serial in serials.items():
-        if serial not in by_serial:
-            raise ValueError(
-                f"camera {name!r}: no connected Azure Kinect has serial {serial!r} "
-                f"(connected: {sorted(by_serial)})"
-            )
         config = pyk4a.Config(depth_mode=pyk4a.DepthMode.NFOV_2X2BINNED)
-        device = pyk4a.PyK4A(config=config, device_id=by_serial[serial])
+        device = pyk4a.PyK4A(config=config, device_id=_device_id(by_serial, name, serial))
         device.open()
         try:
             k = np.asarray(device.calibration.get_camera_matrix(pyk4a.CalibrationType.DEPTH))
@@ -795,6 +776,27 @@ def kinect_calibration(
             )
         )
     return Calibration(tuple(cameras))
+
+
+def _device_ids(pyk4a: Any) -> dict[str, int]:
+    """Serial number -> device index of every connected Azure Kinect."""
+    by_serial = {}
+    for device_id in range(pyk4a.connected_device_count()):
+        device = pyk4a.PyK4A(device_id=device_id)
+        device.open()
+        by_serial[device.serial] = device_id
+        device.close()
+    return by_serial
+
+
+def _device_id(by_serial: Mapping[str, int], name: str, serial: str) -> int:
+    """The device index of camera ``name``'s ``serial``, or a ValueError naming both."""
+    if serial not in by_serial:
+        raise ValueError(
+            f"camera {name!r}: no connected Azure Kinect has serial {serial!r} "
+            f"(connected: {sorted(by_serial)})"
+        )
+    return by_serial[serial]
 
 
 def _import_pyk4a():

@@ -845,15 +845,26 @@ class SimRobot(_CheckedRobot):
 
     def tcp_force(self) -> np.ndarray:
         """Sum of the contact forces on the tool's finger and palm ``(3,)`` (N, base)."""
+        _, forces = self.tool_contacts()
+        return self.base.vector_to_base(forces.sum(axis=0))
+
+    def tool_contacts(self, other: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The tool's contacts now (with the geoms flagged in the boolean mask ``other``
+        ``(ngeom,)`` only, if given): world points ``(K, 3)`` and the forces ``(K, 3)``
+        (N, world frame) that they apply to the tool."""
         m, d = self.model, self.data
-        total = np.zeros(3)
+        tool = self._tool_geom
+        points, forces = [], []
         local = np.zeros(6)
         for i in range(d.ncon):
             g1, g2 = d.contact.geom[i]
-            if not (self._tool_geom[g1] or self._tool_geom[g2]):
+            if not (tool[g1] or tool[g2]):
+                continue
+            if other is not None and not (other[g2] if tool[g1] else other[g1]):
                 continue
             mujoco.mj_contactForce(m, d, i, local)
             # The contact force acts on geom2 along +normal (frame row 0) from geom1.
             world = d.contact.frame[i].reshape(3, 3).T @ local[:3]
-            total += world if self._tool_geom[g2] else -world
-        return self.base.vector_to_base(total)
+            points.append(d.contact.pos[i].copy())
+            forces.append(world if tool[g2] else -world)
+        return np.array(points).reshape(-1, 3), np.array(forces).reshape(-1, 3)

@@ -59,7 +59,7 @@ import numpy as np
 
 from sadem.core.geometry import Pose, mat_to_quat
 from sadem.core.io import atomic_path, atomic_write_text
-from sadem.core.types import ACTION_TYPES, PLANE, WALL, check_choice
+from sadem.core.types import ACTION_TYPES, check_choice
 from sadem.envs.base import WORLD_BOUND
 from sadem.policies.base import Policy
 from sadem.priors.poses import stable_poses
@@ -84,7 +84,7 @@ from sadem.real.robot import (
     Waypoint,
     bin_world,
 )
-from sadem.real.source import OBSERVE
+from sadem.real.source import OBSERVE, draw_env_cloud, draw_object_cloud
 from sadem.sim.objects import ObjectSpec
 from sadem.sim.perception import CAMERAS, MeshSurfaceSource, SurfaceSamples, sample_surface
 from sadem.sim.primitive import PrimitiveConfig
@@ -257,22 +257,10 @@ class TwinCell:
         d.xfrc_applied[self._body] = 0.0
         if np.isinf(self.k_s):
             return
-        points, forces = [], []
-        local = np.zeros(6)
-        tool = self.arm._tool_geom
-        for i in range(d.ncon):
-            g1, g2 = d.contact.geom[i]
-            if not ((tool[g1] and self._object_geom[g2]) or (tool[g2] and self._object_geom[g1])):
-                continue
-            mujoco.mj_contactForce(self.model, d, i, local)
-            world = d.contact.frame[i].reshape(3, 3).T @ local[:3]
-            # The force acts on geom2 along +normal: on the object when it is geom2.
-            points.append(d.contact.pos[i].copy())
-            forces.append(world if self._object_geom[g2] else -world)
-        if forces:
-            com = d.xipos[self._body]
+        points, on_tool = self.arm.tool_contacts(self._object_geom)
+        if len(points):
             d.xfrc_applied[self._body, 3:] = torque_correction(
-                np.array(points), np.array(forces), com, self.k_s
+                points, -on_tool, d.xipos[self._body], self.k_s
             )
 
     def close(self) -> None:
@@ -403,19 +391,17 @@ def _probe(
 
 def _observation(
     samples: SurfaceSamples,
+    idx: np.ndarray,
     points: np.ndarray,
     normals: np.ndarray,
-    pose: Pose,
     target: Pose,
     env_points: np.ndarray,
     env_labels: np.ndarray,
     action_type: str,
 ) -> dict[str, np.ndarray | int]:
-    """``Manipulate-v0``'s observation: each observed point's goal flow is that of the
-    nearest surface sample once the point is moved into the object's frame by ``pose``."""
-    local = (points - pose.pos) @ pose.rot
-    nearest = np.argmin(((local[:, None, :] - samples.points[None]) ** 2).sum(-1), axis=1)
-    goal = samples.points[nearest] @ target.rot.T + target.pos
+    """``Manipulate-v0``'s observation: the goal flow of each point is that of its
+    surface sample ``samples.points[idx]`` moved to ``target``."""
+    goal = samples.points[idx] @ target.rot.T + target.pos
     b = WORLD_BOUND
     return {
         "object_points": np.clip(points, -b, b).astype(np.float32),
@@ -425,24 +411,6 @@ def _observation(
         "env_labels": env_labels.astype(np.float32),
         "action_type": ACTION_TYPES.index(action_type),
     }
-
-
-def _draw(n: int, m: int, rng: np.random.Generator) -> np.ndarray:
-    return rng.choice(m, size=n, replace=m < n)
-
-
-def _env_cloud(cloud: FusedCloud, cfg: RunConfig, rng: np.random.Generator):
-    floor = np.flatnonzero(cloud.env_labels == PLANE)
-    walls = np.flatnonzero(cloud.env_labels == WALL)
-    n_wall = 0 if len(walls) == 0 else int(round(cfg.n_env_points * cfg.wall_fraction))
-    n_wall = cfg.n_env_points if len(floor) == 0 else n_wall
-    pick = np.concatenate(
-        [
-            floor[_draw(cfg.n_env_points - n_wall, len(floor), rng)],
-            walls[_draw(n_wall, len(walls), rng)],
-        ]
-    )
-    return cloud.env_points[pick], cloud.env_labels[pick]
 
 
 def _decide(
@@ -510,27 +478,28 @@ class _Eyes:
     def _raw(self) -> Pose:
         return self.cell.truth()[0] if self.clouds == "mesh" else Pose(*self.tracker.pose)
 
-    def look(self) -> tuple[Pose, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Pose, object points and normals ``(N_o, 3)``, env points ``(N_e, 3)`` and
-        labels ``(N_e,)`` now, in the low-level policy's cloud sizes."""
+    def look(self) -> tuple[Pose, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Pose; the object points' sample indices ``(N_o,)``, points and normals
+        ``(N_o, 3)``; env points ``(N_e, 3)`` and labels ``(N_e,)``: now, in the
+        low-level policy's cloud sizes."""
         cfg, rng = self.cfg, self.rng
         if self.clouds == "mesh":
             truth = self.cell.truth()[0]
             # The same labelling of the true pose as decided on (see relabel).
             pose = Pose(truth.pos, mat_to_quat(truth.rot @ self.labelling.T))
-            _, points, normals = self.mesh.object_cloud(self.samples, pose.pos, pose.rot, rng)
+            idx, points, normals = self.mesh.object_cloud(self.samples, pose.pos, pose.rot, rng)
             env_points, env_labels = self.mesh.env_cloud(self.cell.panels, rng)
-            return pose, points, normals, env_points, env_labels
+            return pose, idx, points, normals, env_points, env_labels
         cloud = self._perceive()
         pose = follow(self.tracker, cloud, self.obj, cfg.relocate_fitness, cfg.locate_yaws)[0]
-        env_points, env_labels = _env_cloud(cloud, cfg, rng)
+        env_points, env_labels = draw_env_cloud(cloud, cfg.n_env_points, cfg.wall_fraction, rng)
         if cfg.observe == "model":
-            _, points, normals = self.mesh.object_cloud(self.samples, pose.pos, pose.rot, rng)
-            return pose, points, normals, env_points, env_labels
-        pick = _draw(cfg.n_object_points, len(cloud.object_points), rng)
-        points = cloud.object_points[pick].astype(np.float64)
-        normals = cloud.object_normals[pick].astype(np.float64)
-        return pose, points, normals, env_points, env_labels
+            idx, points, normals = self.mesh.object_cloud(self.samples, pose.pos, pose.rot, rng)
+        else:
+            idx, points, normals = draw_object_cloud(
+                cloud, self.samples, pose.pos, pose.rot, cfg.n_object_points, rng
+            )
+        return pose, idx, points, normals, env_points, env_labels
 
 
 class _Film:
@@ -625,7 +594,7 @@ def run_episode(
         record.stiffness = "rigid" if np.isinf(known) else "soft"
         action_type = "poke" if np.isinf(k_est) else "flip"
         # The presses may have nudged the object: decide from where it lies now.
-        pose, points, normals, env_points, env_labels = eyes.look()
+        pose, idx, points, normals, env_points, env_labels = eyes.look()
         pose, target = _decide(obj, pose, rotations, cell.panels, action_type, cfg.task)
         eyes.relabel(pose)
         record.action_type = action_type
@@ -639,7 +608,7 @@ def run_episode(
         for step in range(cfg.max_steps):
             s0 = time.perf_counter()
             obs = _observation(
-                samples, points, normals, pose, target, env_points, env_labels, action_type
+                samples, idx, points, normals, target, env_points, env_labels, action_type
             )
             if is_success(mean_distance(samples.points, pose, target), pose, cfg.task):
                 record.estimated_success = True
@@ -656,7 +625,7 @@ def run_episode(
             cell.robot.home()
             if film is not None:
                 film.snap()
-            pose, points, normals, env_points, env_labels = eyes.look()
+            pose, idx, points, normals, env_points, env_labels = eyes.look()
             record.steps = step + 1
             entry = _step_entry(step, pose, cell, contact, normal, direction, motion)
             if clouds == "twin" and truth is not None:

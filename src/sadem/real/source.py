@@ -53,10 +53,60 @@ from sadem.sim.objects import ObjectSpec
 from sadem.sim.perception import CAMERAS, MeshSurfaceSource, SurfaceSamples
 from sadem.sim.scene import Panel, Scene
 
-__all__ = ["OBSERVE", "FusedCloudSource", "TrackedCloudSource", "attach_twin"]
+__all__ = [
+    "OBSERVE",
+    "FusedCloudSource",
+    "TrackedCloudSource",
+    "attach_twin",
+    "draw_env_cloud",
+    "draw_object_cloud",
+]
 
 OBSERVE = ("fused", "model")
 """What a :class:`TrackedCloudSource` returns as the object's points (see there)."""
+
+
+def draw_object_cloud(
+    cloud: FusedCloud,
+    samples: SurfaceSamples,
+    pos: np.ndarray,
+    rot: np.ndarray,
+    n: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``n`` of the capture's object points (without replacement where it has as many):
+    indices ``(n,)`` of the nearest surface samples once the points are moved into the
+    object's frame by ``(pos, rot)``, and the points and normals ``(n, 3)``, float64."""
+    m = len(cloud.object_points)
+    pick = rng.choice(m, size=n, replace=m < n)
+    points = cloud.object_points[pick].astype(np.float64)
+    normals = cloud.object_normals[pick].astype(np.float64)
+    local = (points - np.asarray(pos)) @ np.asarray(rot)
+    _, idx = cKDTree(samples.points).query(local)
+    return idx.astype(np.int64), points, normals
+
+
+def draw_env_cloud(
+    cloud: FusedCloud, n: int, wall_fraction: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` of the capture's env points, ``wall_fraction`` of them panel points (all
+    from the other class where one is missing): points ``(n, 3)`` and labels ``(n,)``,
+    float32."""
+    floor = np.flatnonzero(cloud.env_labels == PLANE)
+    walls = np.flatnonzero(cloud.env_labels == WALL)
+    n_wall = int(round(n * wall_fraction))
+    if len(walls) == 0:
+        n_wall = 0
+    elif len(floor) == 0:
+        n_wall = n
+    n_floor = n - n_wall
+    pick = np.concatenate(
+        [
+            rng.choice(floor, size=n_floor, replace=len(floor) < n_floor),
+            rng.choice(walls, size=n_wall, replace=len(walls) < n_wall),
+        ]
+    ).astype(np.int64)
+    return cloud.env_points[pick].astype(np.float32), cloud.env_labels[pick].astype(np.float32)
 
 
 class FusedCloudSource:
@@ -102,14 +152,7 @@ class FusedCloudSource:
         Raises:
             PerceptionError: the capture shows no floor or no object in the bin.
         """
-        cloud = self.perceive()
-        m, n = len(cloud.object_points), self.n_object_points
-        pick = rng.choice(m, size=n, replace=m < n)
-        points = cloud.object_points[pick].astype(np.float64)
-        normals = cloud.object_normals[pick].astype(np.float64)
-        local = (points - np.asarray(pos)) @ np.asarray(rot)
-        _, idx = cKDTree(samples.points).query(local)
-        return idx.astype(np.int64), points, normals
+        return draw_object_cloud(self.perceive(), samples, pos, rot, self.n_object_points, rng)
 
     def env_cloud(
         self, panels: tuple[Panel, ...], rng: np.random.Generator
@@ -119,22 +162,7 @@ class FusedCloudSource:
         Raises:
             PerceptionError: as :meth:`object_cloud` (the object is segmented too).
         """
-        cloud = self.perceive()
-        floor = np.flatnonzero(cloud.env_labels == PLANE)
-        walls = np.flatnonzero(cloud.env_labels == WALL)
-        n_wall = int(round(self.n_env_points * self.wall_fraction))
-        if len(walls) == 0:
-            n_wall = 0
-        elif len(floor) == 0:
-            n_wall = self.n_env_points
-        n_floor = self.n_env_points - n_wall
-        pick = np.concatenate(
-            [
-                rng.choice(floor, size=n_floor, replace=len(floor) < n_floor),
-                rng.choice(walls, size=n_wall, replace=len(walls) < n_wall),
-            ]
-        ).astype(np.int64)
-        return cloud.env_points[pick].astype(np.float32), cloud.env_labels[pick].astype(np.float32)
+        return draw_env_cloud(self.perceive(), self.n_env_points, self.wall_fraction, rng)
 
     def close(self) -> None:
         self.rig.close()
@@ -231,13 +259,7 @@ class TrackedCloudSource(FusedCloudSource):
         if self.observe == "model":
             model = MeshSurfaceSource(self.n_object_points, self.n_env_points)
             return model.object_cloud(samples, pose.pos, pose.rot, rng)
-        m, n = len(cloud.object_points), self.n_object_points
-        pick = rng.choice(m, size=n, replace=m < n)
-        points = cloud.object_points[pick].astype(np.float64)
-        normals = cloud.object_normals[pick].astype(np.float64)
-        local = (points - pose.pos) @ pose.rot
-        _, idx = cKDTree(samples.points).query(local)
-        return idx.astype(np.int64), points, normals
+        return draw_object_cloud(cloud, samples, pose.pos, pose.rot, self.n_object_points, rng)
 
     def _track(self, cloud: FusedCloud) -> Pose:
         pose, relocated = follow(self._tracker, cloud, self._object, self.relocate_fitness)
