@@ -85,3 +85,23 @@ def test_demonstrations_of_other_cloud_sizes_are_refused(demos):
         ValueError, match="'env_labels' of shape \\(32,\\), the agent expects \\(64,\\)"
     ):
         demonstration_buffer(model, demos)
+
+
+def test_a_lookahead_build_records_its_demonstrator_and_refuses_another(tmp_path):
+    path = tmp_path / "lookahead.npz"
+    config = DemonstrationConfig(
+        n_object_points=32,
+        n_env_points=32,
+        episodes=2,
+        keep="all",
+        policy="lookahead",
+        candidates=2,
+        search_steps=1,
+    )
+    demos = build_demonstrations(path, config, progress=False)
+    assert demos.episodes_played == 2 and Demonstrations.load(path).config == config
+    scripted = DemonstrationConfig(**{**vars(config), "policy": "scripted"})
+    with pytest.raises(ValueError, match="policy: 'lookahead' in the file, 'scripted' asked"):
+        build_demonstrations(path, scripted, progress=False)
+    with pytest.raises(ValueError, match="unknown demonstrator 'oracle'"):
+        DemonstrationConfig(policy="oracle")

@@ -13,10 +13,11 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     sub = demos.add_subparsers(dest="demos_command", required=True)
     build = sub.add_parser(
         "build",
-        help="record scripted episodes that reach their target",
-        description="Play the scripted strategies on seeded scenes and keep the episodes "
-        "that reach their target (whole episodes: a flip's setup pushes included). "
-        "Resumable: rerunning the same command continues the file.",
+        help="record a demonstrator's episodes that reach their target",
+        description="Play a demonstrator on seeded scenes and keep the episodes that reach "
+        "their target (whole episodes: a flip's setup pushes included): the scripted "
+        "strategies, or the scripted strategies improved by simulated rollouts "
+        "(lookahead). Resumable: rerunning the same command continues the file.",
     )
     build.add_argument("--out", type=Path, required=True, help="demonstration file (.npz)")
     build.add_argument("--objects", default="single", help="object set or object name")
@@ -27,6 +28,24 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--n-object-points", type=positive_int, default=128, help="cloud size")
     build.add_argument("--n-env-points", type=positive_int, default=128, help="cloud size")
     build.add_argument("--seed", type=non_negative_int, default=None, help="first scene's seed")
+    build.add_argument(
+        "--policy",
+        choices=("scripted", "lookahead"),
+        default="scripted",
+        help="the demonstrator",
+    )
+    build.add_argument(
+        "--candidates",
+        type=non_negative_int,
+        default=16,
+        help="lookahead: actions tried besides the scripted one at each searched step",
+    )
+    build.add_argument(
+        "--search-steps",
+        type=non_negative_int,
+        default=3,
+        help="lookahead: the first steps of an episode at which it searches",
+    )
     build.add_argument(
         "--keep", choices=("success", "all"), default="success", help="which episodes to keep"
     )
@@ -46,6 +65,9 @@ def _build(args: argparse.Namespace) -> int:
         n_env_points=args.n_env_points,
         episodes=args.episodes,
         seed=SEED_BASE if args.seed is None else args.seed,
+        policy=args.policy,
+        candidates=args.candidates,
+        search_steps=args.search_steps,
         keep=args.keep,
     )
     demos = build_demonstrations(args.out, config, progress=not args.no_progress)

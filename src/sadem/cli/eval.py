@@ -28,7 +28,10 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="model .zip or run directory (default: the one shipped for --objects)",
     )
     who.add_argument(
-        "--baseline", choices=("random", "scripted"), help="a reference policy instead of an agent"
+        "--baseline",
+        choices=("random", "scripted", "lookahead"),
+        help="a reference policy instead of an agent (lookahead: the scripted strategies "
+        "improved by simulated rollouts, a privileged demonstrator)",
     )
     low.add_argument("--preset", default=None, help="expected preset of the checkpoint")
     low.add_argument("--objects", default=None, help="object set or object name")
@@ -134,8 +137,15 @@ def _eval_low(args: argparse.Namespace) -> int:
     from sadem.policies.checkpoint import CheckpointPolicy
     from sadem.training.run import MANIPULATE, RunConfig, env_factory
 
+    if args.baseline == "lookahead" and args.clouds != "mesh":
+        raise ValueError(
+            f"--baseline lookahead searches in the simulator's own scene; it takes --clouds "
+            f"mesh, got --clouds {args.clouds}"
+        )
     if args.baseline is not None:
-        policy = reference_policy(args.baseline, args.seed)
+        policy = (
+            None if args.baseline == "lookahead" else reference_policy(args.baseline, args.seed)
+        )
         agent = get_preset(args.preset or "cpu")
         trained_on: dict[str, str] = {}
         source = args.baseline
@@ -160,6 +170,10 @@ def _eval_low(args: argparse.Namespace) -> int:
     scene = {k: getattr(args, k) or trained_on.get(k) or defaults[k] for k in SCENE_FLAGS}
     run = RunConfig(preset=agent.name, env=args.env or MANIPULATE, **scene)
     env = env_factory(run, agent)()
+    if policy is None:
+        from sadem.policies.lookahead import LookaheadPolicy
+
+        policy = LookaheadPolicy(env.unwrapped, seed=args.seed)
     twin = None
     try:
         if args.clouds != "mesh":

@@ -1,4 +1,9 @@
-"""Demonstrations for the replay buffer: whole episodes of the scripted strategies.
+"""Demonstrations for the replay buffer: whole episodes of a demonstrator.
+
+The demonstrator is the scripted strategies (``policy="scripted"``) or the scripted
+strategies improved by simulated rollouts (``policy="lookahead"``,
+:class:`~sadem.policies.lookahead.LookaheadPolicy`: it succeeds wherever the scripted
+strategies do, and in some scenes where they do not).
 
 A demonstration file (``.npz``) holds raw transitions of ``sadem/Manipulate-v0``
 (observations, actions, rewards, terminations) of the episodes that reached their target,
@@ -25,9 +30,12 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from sadem.core.io import atomic_path, open_npz
+from sadem.policies.base import Policy
+from sadem.policies.lookahead import LookaheadPolicy
 from sadem.policies.scripted import ScriptedPolicy
 
 FORMAT = "sadem.demos/1"
+DEMONSTRATORS = ("scripted", "lookahead")
 SEED_BASE = 5_000_000
 """Demonstration scenes use seeds from here: far from training, validation (1e6) and
 held-out (2e6) scenes."""
@@ -48,14 +56,20 @@ class DemonstrationConfig:
     seed: int = SEED_BASE
     policy: str = "scripted"
     keep: str = "success"
+    candidates: int = 16
+    """Lookahead only: actions tried besides the scripted one at each searched step."""
+    search_steps: int = 3
+    """Lookahead only: the steps of an episode at which it searches."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         if self.keep not in ("success", "all"):
             raise ValueError(f"keep must be 'success' or 'all', got {self.keep!r}")
-        if self.policy != "scripted":
-            raise ValueError(f"demonstrations come from the scripted policy, got {self.policy!r}")
+        if self.policy not in DEMONSTRATORS:
+            raise ValueError(
+                f"unknown demonstrator {self.policy!r}; use one of {list(DEMONSTRATORS)}"
+            )
 
 
 @dataclass
@@ -129,24 +143,36 @@ def _empty(config: DemonstrationConfig) -> Demonstrations:
 
 
 def _append(
-    demos: Demonstrations, episode: list[tuple[dict, np.ndarray, float, dict, bool, bool]]
+    demos: Demonstrations, episodes: list[list[tuple[dict, np.ndarray, float, dict, bool, bool]]]
 ) -> None:
-    """Add one episode's transitions ``(obs, action, reward, next_obs, done, timeout)``."""
-    for key in episode[0][0]:
+    """Add the transitions ``(obs, action, reward, next_obs, done, timeout)`` of
+    ``episodes`` (one concatenation per array, whatever their number)."""
+    steps = [t for episode in episodes for t in episode]
+    if not steps:
+        return
+    for key in steps[0][0]:
         for store, column in ((demos.obs, 0), (demos.next_obs, 3)):
-            rows = np.stack([np.asarray(t[column][key]) for t in episode])
+            rows = np.stack([np.asarray(t[column][key]) for t in steps])
             store[key] = rows if key not in store else np.concatenate([store[key], rows])
-    demos.actions = np.concatenate([demos.actions, np.stack([t[1] for t in episode])])
-    demos.rewards = np.concatenate([demos.rewards, [t[2] for t in episode]])
-    demos.dones = np.concatenate([demos.dones, [float(t[4]) for t in episode]])
-    demos.timeouts = np.concatenate([demos.timeouts, [float(t[5]) for t in episode]])
+    demos.actions = np.concatenate([demos.actions, np.stack([t[1] for t in steps])])
+    demos.rewards = np.concatenate([demos.rewards, [t[2] for t in steps]])
+    demos.dones = np.concatenate([demos.dones, [float(t[4]) for t in steps]])
+    demos.timeouts = np.concatenate([demos.timeouts, [float(t[5]) for t in steps]])
+
+
+def _demonstrator(env: gym.Env, config: DemonstrationConfig) -> Policy:
+    if config.policy == "lookahead":
+        return LookaheadPolicy(
+            env.unwrapped, candidates=config.candidates, search_steps=config.search_steps
+        )
+    return ScriptedPolicy()
 
 
 def build_demonstrations(
     path: str | Path, config: DemonstrationConfig, save_every: int = 50, progress: bool = True
 ) -> Demonstrations:
-    """Play ``config.episodes`` scripted episodes (seeds ``config.seed + i``) and write
-    the kept ones to ``path``; continues an existing file of the same config."""
+    """Play ``config.episodes`` episodes of the demonstrator (seeds ``config.seed + i``)
+    and write the kept ones to ``path``; continues an existing file of the same config."""
     path = Path(path)
     if path.is_file():
         demos = Demonstrations.load(path)
@@ -171,7 +197,8 @@ def build_demonstrations(
         n_object_points=config.n_object_points,
         n_env_points=config.n_env_points,
     )
-    policy = ScriptedPolicy()
+    policy = _demonstrator(env, config)
+    pending: list = []
     todo = range(demos.episodes_played, config.episodes)
     # Redrawn once a minute into a log file (a line per episode otherwise).
     bar = tqdm(
@@ -186,6 +213,9 @@ def build_demonstrations(
         for i in bar:
             episode = []
             obs, _ = env.reset(seed=config.seed + i)
+            if isinstance(policy, LookaheadPolicy):
+                # The same scene gets the same candidates, however the build was resumed.
+                policy.reset(config.seed + i)
             done = False
             while not done:
                 action = np.asarray(policy.act(obs), dtype=np.float32)
@@ -194,13 +224,18 @@ def build_demonstrations(
                 obs, done = next_obs, terminated or truncated
             demos.episodes_played += 1
             if config.keep == "all" or info["is_success"]:
-                _append(demos, episode)
+                pending.append(episode)
                 demos.episodes_kept += 1
-            bar.set_postfix(kept=demos.episodes_kept, transitions=len(demos))
+            bar.set_postfix(
+                kept=demos.episodes_kept, transitions=len(demos) + sum(map(len, pending))
+            )
             if demos.episodes_played % save_every == 0:
+                _append(demos, pending)
+                pending = []
                 demos.save(path)
     finally:
         env.close()
+    _append(demos, pending)
     demos.save(path)
     return demos
 

@@ -1,0 +1,149 @@
+"""A lookahead demonstrator: the scripted strategy improved by simulated rollouts.
+
+:class:`LookaheadPolicy` is a *privileged* policy: besides the observation it reads the
+simulator it acts in. At each of the first ``search_steps`` steps of an episode it
+snapshots the env, tries the base policy's action and ``candidates`` others, follows
+each with the base policy to the end of the episode, and returns the first action
+whose rollout succeeds, else the one whose rollout ends nearest the target. This is
+the rollout algorithm of approximate dynamic programming (Bertsekas, *Rollout,
+Policy Iteration, and Distributed Reinforcement Learning*, 2020, ch. 2): because the
+base action is always a candidate and the simulator is deterministic from a snapshot,
+it succeeds in every scene where the base policy does, and in some where it does not.
+
+Once a rollout has succeeded, the rest of the episode follows the base policy without
+searching (the simulator replays that rollout). Its use is demonstrations for the
+replay buffer (``sadem demos build --policy lookahead``) and a reference level
+(``sadem eval low --baseline lookahead``); a robot has no such simulator.
+
+Candidates are half local (the base action's direction turned by up to
+``local_angle`` at one of the 8 object points nearest the base action's point) and
+half global (a uniformly drawn point and a uniformly drawn direction), all from a
+generator seeded with ``seed``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from sadem.envs.manipulate import EnvSnapshot, ManipulateEnv
+from sadem.policies.base import Policy
+from sadem.policies.scripted import ScriptedPolicy
+
+__all__ = ["LookaheadPolicy", "RolloutOutcome"]
+
+
+class RolloutOutcome(NamedTuple):
+    """How a rollout from the snapshot ended."""
+
+    success: bool
+    distance: float
+    """Mean point distance to the target at the end (m); 1.0 when the object was lost."""
+
+    def better_than(self, other: RolloutOutcome | None) -> bool:
+        return other is None or (self.success, -self.distance) > (other.success, -other.distance)
+
+
+class LookaheadPolicy:
+    """The base policy (default: the scripted strategies) improved by rollouts in ``env``.
+
+    Args:
+        env: the :class:`~sadem.envs.manipulate.ManipulateEnv` this policy acts in (the
+            unwrapped env; ``act`` restores it to the state it found before returning).
+        base: the policy that is followed in every rollout and whose action is always
+            the first candidate.
+        candidates: other actions tried at each searched step.
+        search_steps: the steps of an episode at which to search (later ones follow the
+            base policy).
+        local_angle: the largest turn (rad) of a local candidate's direction.
+        seed: the candidates' generator.
+    """
+
+    def __init__(
+        self,
+        env: ManipulateEnv,
+        base: Policy | None = None,
+        candidates: int = 16,
+        search_steps: int = 3,
+        local_angle: float = 0.5,
+        seed: int = 0,
+    ) -> None:
+        if not isinstance(env, ManipulateEnv):
+            raise TypeError(
+                f"LookaheadPolicy needs the unwrapped ManipulateEnv (env.unwrapped), "
+                f"got {type(env).__name__}"
+            )
+        if candidates < 0 or search_steps < 0:
+            raise ValueError(
+                f"candidates and search_steps must be >= 0, got {candidates}, {search_steps}"
+            )
+        self.env = env
+        self.base = base if base is not None else ScriptedPolicy()
+        self.candidates = candidates
+        self.search_steps = search_steps
+        self.local_angle = local_angle
+        self.rng = np.random.default_rng(seed)
+        self._solved_episode: int | None = None
+        self.rollouts = 0
+        """Rollouts run so far (a measure of the search's cost)."""
+
+    def reset(self, seed: int) -> None:
+        """Redraw the candidates' generator from ``seed`` (e.g. once per scene, so that a
+        scene's candidates do not depend on the scenes played before it)."""
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        snapshot = self.env.snapshot()
+        base_action = np.asarray(self.base.act(obs), dtype=np.float32)
+        if self._solved_episode == snapshot.episode or snapshot.steps >= self.search_steps:
+            return base_action
+        best_action, best = base_action, None
+        for action in [base_action, *self._candidates(obs, base_action)]:
+            outcome = self._rollout(snapshot, action)
+            if outcome.better_than(best):
+                best_action, best = action, outcome
+            if outcome.success:
+                self._solved_episode = snapshot.episode
+                break
+        self.env.restore(snapshot)
+        return best_action
+
+    def _rollout(self, snapshot: EnvSnapshot, action: np.ndarray) -> RolloutOutcome:
+        self.rollouts += 1
+        env = self.env
+        env.restore(snapshot)
+        obs, _, terminated, truncated, info = env.step(action)
+        while not (terminated or truncated):
+            obs, _, terminated, truncated, info = env.step(self.base.act(obs))
+        distance = 1.0 if info["out_of_bounds"] else float(info["distance"])
+        return RolloutOutcome(bool(info["is_success"]), distance)
+
+    def _candidates(self, obs: dict[str, np.ndarray], base_action: np.ndarray) -> list:
+        points = np.asarray(obs["object_points"], dtype=np.float64)
+        n_local = self.candidates // 2
+        base_point = points[int(base_action[0])]
+        near = np.argsort(np.linalg.norm(points - base_point, axis=1))[:8]
+        out = []
+        for i in range(self.candidates):
+            if i < n_local:
+                index = int(self.rng.choice(near))
+                direction = _turn(base_action[1:], self.local_angle, self.rng)
+            else:
+                index = int(self.rng.integers(len(points)))
+                direction = self.rng.normal(size=3)
+                direction /= np.linalg.norm(direction)
+            out.append(np.r_[float(index), direction].astype(np.float32))
+        return out
+
+
+def _turn(direction: np.ndarray, max_angle: float, rng: np.random.Generator) -> np.ndarray:
+    """``direction`` turned by an angle uniform in [0, max_angle] about a random axis
+    perpendicular to it."""
+    d = np.asarray(direction, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    axis = np.cross(d, rng.normal(size=3))
+    axis /= np.linalg.norm(axis)
+    angle = rng.uniform(0.0, max_angle)
+    # Rodrigues' formula for a turn about an axis perpendicular to d.
+    return np.cos(angle) * d + np.sin(angle) * np.cross(axis, d)
