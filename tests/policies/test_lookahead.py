@@ -44,7 +44,7 @@ def test_it_succeeds_wherever_the_scripted_strategies_do_and_in_a_scene_they_fai
     scripted = [run_episode(env, ScriptedPolicy(), seed).info["is_success"] for seed in SEEDS]
     lookahead = [run_episode(env, policy, seed).info["is_success"] for seed in SEEDS]
     assert not all(scripted), "the scenes must include one the scripted strategies fail"
-    assert all(la for s, la in zip(scripted, lookahead) if s)
+    assert all(la for s, la in zip(scripted, lookahead, strict=True) if s)
     assert sum(lookahead) > sum(scripted)
 
 
