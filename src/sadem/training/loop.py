@@ -20,6 +20,7 @@ from sadem.training.callbacks import Checkpoint, PeriodicEval, ProgressBar, Stop
 from sadem.training.demonstrations import Demonstrations, fill_buffer
 from sadem.training.run import (
     CONFIG,
+    DECIDE,
     RECORDS,
     REPLAY_BUFFER,
     RunConfig,
@@ -186,7 +187,7 @@ def train(
             remaining,
             callback=CallbackList(callbacks),
             reset_num_timesteps=not resume,
-            tb_log_name="low",
+            tb_log_name="high" if run.env == DECIDE else "low",
         )
     env.close()
     if stop.requested is not None:
