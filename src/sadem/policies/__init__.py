@@ -3,6 +3,8 @@
 - :mod:`~sadem.policies.scripted`: the hand-written poke and flip strategies.
 - :mod:`~sadem.policies.random`: the uniform random policy.
 - :mod:`~sadem.policies.checkpoint`: a trained agent loaded from a checkpoint.
+- :mod:`~sadem.policies.lookahead`: the scripted strategies improved by rollouts in the
+  simulator they act in (a privileged demonstrator).
 """
 
 from sadem.policies.base import Policy, ScoredPolicy
