@@ -26,15 +26,29 @@
 #   bash scripts/train_low_level.sh cuboid   # (ii) the approximate-cuboid set
 #   bash scripts/train_low_level.sh cuboid-from-single   # (ii) from (i)'s 300 k checkpoint
 #   bash scripts/train_low_level.sh single-demos|cuboid-demos|train-demos
+#
+# single-lookahead, cuboid-lookahead, train-lookahead: the same recipe with the
+# demonstrations of the lookahead demonstrator (the scripted strategies improved by
+# simulated rollouts; 1000 scenes of the set, about as many transitions as the scripted
+# strategies keep from 2000).
+#
+#   bash scripts/train_low_level.sh single-lookahead|cuboid-lookahead|train-lookahead
 set -euo pipefail
-set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|single-demos|cuboid-demos|train-demos [RUNS_DIR]}"
+set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|single-demos|cuboid-demos|train-demos|single-lookahead|cuboid-lookahead|train-lookahead [RUNS_DIR]}"
 runs="${2:-runs}"
 case "$set_name" in
-    *-demos)
-        objects="${set_name%-demos}"
-        run_dir="$runs/low_${objects}_demos"
-        demos="$runs/demos_${objects}.npz"
-        sadem demos build --out "$demos" --objects "$objects" --episodes 2000 --no-progress
+    *-demos|*-lookahead)
+        objects="${set_name%-*}"
+        if [ "${set_name##*-}" = lookahead ]; then
+            run_dir="$runs/low_${objects}_lookahead"
+            demos="$runs/demos_${objects}_lookahead.npz"
+            sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
+                --policy lookahead --no-progress
+        else
+            run_dir="$runs/low_${objects}_demos"
+            demos="$runs/demos_${objects}.npz"
+            sadem demos build --out "$demos" --objects "$objects" --episodes 2000 --no-progress
+        fi
         flags=(--objects "$objects" --stiffness mixed --action-type mixed --layout fixed --seed 0
             --n-envs 1 --checkpoint-every 5000 --eval-every 10000 --eval-episodes 50
             --total-steps 500000)
@@ -50,7 +64,7 @@ case "$set_name" in
     single) objects=single; steps=500000; switch=127362 ;;
     cuboid) objects=cuboid; steps=1000000; switch=94193 ;;
     cuboid-from-single) objects=cuboid; steps=1000000; switch=0 ;;
-    *) echo "unknown set '$set_name': use single, cuboid or cuboid-from-single" >&2; exit 2 ;;
+    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead (SET: single, cuboid, train)" >&2; exit 2 ;;
 esac
 run_dir="$runs/low_${set_name//-/_}"
 common=(--preset cpu --objects "$objects" --stiffness mixed --action-type mixed
