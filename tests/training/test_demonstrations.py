@@ -78,6 +78,37 @@ def test_the_bc_term_pulls_the_actor_toward_the_demonstrated_directions(demos):
     assert model.bc_loss(obs, samples.actions, 16).item() < 0.5 * before
 
 
+def test_the_margin_term_ranks_the_demonstrated_points_first(demos):
+    model = model_with(demos, demo_ratio=0.5, margin_weight=1.0, margin=0.05)
+    samples = model.demo_buffer.sample(16)
+    obs = model.policy.batch(samples.observations, samples.geometry)
+
+    def demonstrated_rank() -> float:
+        """Mean number of points farther than 1 cm that the critic scores above the
+        demonstrated one."""
+        with torch.no_grad():
+            q = model.critic(obs, model.actor(obs))[0]  # (16, M)
+            index = samples.actions[:, :1].round().long()
+            chosen = model.critic(obs, samples.actions[:, None, 1:], index=index)[0]
+            points = samples.observations["object_points"].float()
+            centre = points.gather(1, index[..., None].expand(-1, -1, 3))
+            far = (points - centre).norm(dim=-1) > 0.01
+            return float(((q > chosen) & far).sum(-1).float().mean())
+
+    before = model.margin_loss(obs, samples, 16).item()
+    rank_before = demonstrated_rank()
+    optimizer = torch.optim.Adam(model.critic.parameters(), lr=1e-2)
+    for _ in range(60):
+        loss = model.margin_loss(obs, samples, 16)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert model.margin_loss(obs, samples, 16).item() < 0.5 * before
+    assert demonstrated_rank() < 0.5 * rank_before
+    with pytest.raises(ValueError, match="need margin_weight, margin and margin_radius >= 0"):
+        model_with(demos, margin=-1.0)
+
+
 def test_demonstrations_of_other_cloud_sizes_are_refused(demos):
     env = make_vec_env(lambda: gym.make("sadem/Manipulate-v0", n_object_points=64, n_env_points=64))
     model = make_model(get_preset("cpu"), env, seed=0)

@@ -43,7 +43,9 @@ class AgentConfig:
 
     ``demo_ratio`` / ``bc_weight``: the share of each batch drawn from demonstrations and
     the weight of the actor's behaviour-cloning term on them (both 0 without
-    demonstrations; see :class:`~sadem.agents.td3.HybridTD3`). ``bootstrap``: Eq. 4's
+    demonstrations; see :class:`~sadem.agents.td3.HybridTD3`); ``margin_weight``,
+    ``margin``, ``margin_radius``: DQfD's large-margin term on the critics for them.
+    ``bootstrap``: Eq. 4's
     next-state value, ``softmax`` (the paper's expectation) or ``greedy``.
     ``algorithm``: ``hybrid-td3`` (SA-DEM's per-point agent) or ``td3`` (the "regress
     contact motion" baseline, :mod:`sadem.agents.regress`); ``action_mode``: the
@@ -74,6 +76,9 @@ class AgentConfig:
     target_noise_clip: float = 0.5
     demo_ratio: float = 0.0
     bc_weight: float = 0.0
+    margin_weight: float = 0.0
+    margin: float = 0.05
+    margin_radius: float = 0.01
     bootstrap: str = "softmax"
     buffer_size: int = 100_000
     algorithm: str = "hybrid-td3"

@@ -460,6 +460,14 @@ class HybridTD3(TD3):
     :param bc_weight: weight of a behaviour-cloning term on the actor for the
         demonstration samples: ``1 - cos`` between the actor's parameters at the
         demonstrated point and the demonstrated parameters (unit push directions).
+    :param margin_weight: weight of a large-margin term on the critics for the
+        demonstration samples (DQfD, Hester et al. 2018, Eq. 2, per point): the
+        demonstrated point must score ``margin`` above every point farther than
+        ``margin_radius`` from it (each at the actor's parameters). It teaches the critic
+        to rank, which the Bellman error at the taken point alone does not.
+    :param margin: that margin, in the units of Q (the reward's: metres of distance).
+    :param margin_radius: points this close to the demonstrated one (m, in the
+        observation's frame) are not pushed below it.
     """
 
     policy_aliases = {"HybridPolicy": HybridPolicy}  # noqa: RUF012 (SB3's class attribute)
@@ -484,6 +492,9 @@ class HybridTD3(TD3):
         target_noise_clip: float = 0.5,
         demo_ratio: float = 0.0,
         bc_weight: float = 0.0,
+        margin_weight: float = 0.0,
+        margin: float = 0.05,
+        margin_radius: float = 0.01,
         bootstrap: str = "softmax",
         train_freq: int | tuple[int, str] = 1,
         policy_kwargs: dict[str, Any] | None = None,
@@ -530,11 +541,19 @@ class HybridTD3(TD3):
             raise ValueError(
                 f"need 0 <= demo_ratio < 1 and bc_weight >= 0, got {demo_ratio}, {bc_weight}"
             )
+        if margin_weight < 0.0 or margin < 0.0 or margin_radius < 0.0:
+            raise ValueError(
+                f"need margin_weight, margin and margin_radius >= 0, got {margin_weight}, "
+                f"{margin}, {margin_radius}"
+            )
         if bootstrap not in BOOTSTRAPS:
             raise ValueError(f"unknown bootstrap {bootstrap!r}; use one of {list(BOOTSTRAPS)}")
         self.bootstrap = bootstrap
         self.demo_ratio = demo_ratio
         self.bc_weight = bc_weight
+        self.margin_weight = margin_weight
+        self.margin = margin
+        self.margin_radius = margin_radius
         self.demo_buffer: HybridReplayBuffer | None = None
         # Fractional update ratios carry over between calls to train().
         self._update_credit = 0.0
@@ -621,7 +640,7 @@ class HybridTD3(TD3):
         n_updates = int(self._update_credit)
         self._update_credit -= n_updates
 
-        critic_losses, actor_losses, q_means, bc_losses = [], [], [], []
+        critic_losses, actor_losses, q_means, bc_losses, margin_losses = [], [], [], [], []
         for _ in range(n_updates):
             self._n_updates += 1
             batch, n_demo = self._sample(batch_size)
@@ -629,6 +648,10 @@ class HybridTD3(TD3):
             next_obs = self.policy.batch(batch.next_observations, batch.next_geometry)
 
             critic_loss, q = self.critic_loss(batch, obs, next_obs)
+            if n_demo > 0 and self.margin_weight > 0.0:
+                margin = self.margin_loss(obs, batch, n_demo)
+                margin_losses.append(margin.item())
+                critic_loss = critic_loss + self.margin_weight * margin
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
@@ -656,6 +679,8 @@ class HybridTD3(TD3):
             self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
         if bc_losses:
             self.logger.record("train/bc_loss", float(np.mean(bc_losses)))
+        if margin_losses:
+            self.logger.record("train/margin_loss", float(np.mean(margin_losses)))
 
     def critic_loss(
         self, batch: HybridSamples, obs: CloudBatch, next_obs: CloudBatch
@@ -702,6 +727,29 @@ class HybridTD3(TD3):
         demo = CloudBatch(*(_head(field, n_demo) for field in obs))
         params = self.actor(demo, index=index)[:, 0]  # (n, P)
         return (1.0 - F.cosine_similarity(params, actions[:n_demo, 1:], dim=-1)).mean()
+
+    def margin_loss(self, obs: CloudBatch, batch: HybridSamples, n_demo: int) -> th.Tensor:
+        """DQfD's large-margin loss on the first ``n_demo`` samples (the demonstrations),
+        summed over the twin critics: ``max_i [Q(s, i, pi_i(s)) + l_i] - Q(s, i_E, a_E)``
+        with ``l_i = margin`` for points farther than ``margin_radius`` from the
+        demonstrated point ``i_E`` and 0 for the others (itself included)."""
+        demo = CloudBatch(*(_head(field, n_demo) for field in obs))
+        actions = batch.actions[:n_demo]
+        index = actions[:, :1].round().long()  # (n, 1)
+        with th.no_grad():
+            proposed = self.actor(demo)  # (n, M, P)
+        features = self.critic.features(demo)  # (n, M, F)
+        q_all = self.critic(demo, proposed, features=features)  # (n_critics, n, M)
+        chosen = features.gather(1, index[..., None].expand(-1, -1, features.shape[-1]))
+        q_demo = self.critic(demo, actions[:, None, 1:], features=chosen)[:, :, 0]
+        points = batch.observations["object_points"][:n_demo].float()  # (n, N_o, 3)
+        centre = points.gather(1, index[..., None].expand(-1, -1, 3))  # (n, 1, 3)
+        far = (points - centre).norm(dim=-1) > self.margin_radius  # (n, N_o)
+        bonus = self.margin * far[:, : q_all.shape[-1]].to(q_all.dtype)
+        scores = q_all + bonus
+        if demo.mask is not None:
+            scores = scores.masked_fill(~demo.mask, float("-inf"))
+        return (scores.max(dim=-1).values - q_demo).mean(dim=-1).sum()
 
 
 def _head(value: Any, n: int) -> Any:

@@ -22,6 +22,8 @@ AGENT_FLAGS = (
     "learning_starts",
     "demo_ratio",
     "bc_weight",
+    "margin_weight",
+    "margin",
     "bootstrap",
 )
 
@@ -144,6 +146,20 @@ def _run_flags(low: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         help="weight of the actor's behaviour-cloning term on demonstrations (new runs only)",
+    )
+    low.add_argument(
+        "--margin-weight",
+        type=float,
+        default=None,
+        help="weight of DQfD's large-margin term on the critics for demonstrations: the "
+        "demonstrated point must score --margin above the points farther than 1 cm "
+        "(new runs only)",
+    )
+    low.add_argument(
+        "--margin",
+        type=float,
+        default=None,
+        help="that margin in Q's units (metres of distance; default 0.05; new runs only)",
     )
     low.add_argument(
         "--bootstrap",
