@@ -45,8 +45,8 @@ class AgentConfig:
     the weight of the actor's behaviour-cloning term on them (both 0 without
     demonstrations; see :class:`~sadem.agents.td3.HybridTD3`); ``margin_weight``,
     ``margin``, ``margin_radius``: DQfD's large-margin term on the critics for them.
-    ``bootstrap``: Eq. 4's
-    next-state value, ``softmax`` (the paper's expectation) or ``greedy``.
+    ``bootstrap``: Eq. 4's next-state value, ``softmax`` (the paper's expectation) or
+    ``greedy``.
     ``algorithm``: ``hybrid-td3`` (SA-DEM's per-point agent) or ``td3`` (the "regress
     contact motion" baseline, :mod:`sadem.agents.regress`); ``action_mode``: the
     Manipulate-v0 action the agent is trained on (``point``, or ``contact`` for td3).

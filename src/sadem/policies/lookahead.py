@@ -88,11 +88,6 @@ class LookaheadPolicy:
         self.rollouts = 0
         """Rollouts run so far (a measure of the search's cost)."""
 
-    def reset(self, seed: int) -> None:
-        """Redraw the candidates' generator from ``seed`` (e.g. once per scene, so that a
-        scene's candidates do not depend on the scenes played before it)."""
-        self.rng = np.random.default_rng(seed)
-
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         snapshot = self.env.snapshot()
         base_action = np.asarray(self.base.act(obs), dtype=np.float32)

@@ -160,10 +160,15 @@ def _append(
     demos.timeouts = np.concatenate([demos.timeouts, [float(t[5]) for t in steps]])
 
 
-def _demonstrator(env: gym.Env, config: DemonstrationConfig) -> Policy:
+def _demonstrator(env: gym.Env, config: DemonstrationConfig, seed: int) -> Policy:
+    """The demonstrator of one scene; the lookahead's candidates are drawn from the
+    scene's ``seed``, so a scene gets the same ones however the build was resumed."""
     if config.policy == "lookahead":
         return LookaheadPolicy(
-            env.unwrapped, candidates=config.candidates, search_steps=config.search_steps
+            env.unwrapped,
+            candidates=config.candidates,
+            search_steps=config.search_steps,
+            seed=seed,
         )
     return ScriptedPolicy()
 
@@ -197,7 +202,6 @@ def build_demonstrations(
         n_object_points=config.n_object_points,
         n_env_points=config.n_env_points,
     )
-    policy = _demonstrator(env, config)
     pending: list = []
     todo = range(demos.episodes_played, config.episodes)
     # Redrawn once a minute into a log file (a line per episode otherwise).
@@ -213,9 +217,7 @@ def build_demonstrations(
         for i in bar:
             episode = []
             obs, _ = env.reset(seed=config.seed + i)
-            if isinstance(policy, LookaheadPolicy):
-                # The same scene gets the same candidates, however the build was resumed.
-                policy.reset(config.seed + i)
+            policy = _demonstrator(env, config, config.seed + i)
             done = False
             while not done:
                 action = np.asarray(policy.act(obs), dtype=np.float32)
