@@ -33,13 +33,26 @@
 # strategies keep from 2000).
 #
 #   bash scripts/train_low_level.sh single-lookahead|cuboid-lookahead|train-lookahead
+#
+# single-search, cuboid-search, train-search: as SET-lookahead, and the replay buffer
+# starts with the lookahead's search transitions (the first step of each of its rollouts:
+# a searched state's outcomes of up to 17 different actions).
+#
+#   bash scripts/train_low_level.sh single-search|cuboid-search|train-search
 set -euo pipefail
-set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|single-demos|cuboid-demos|train-demos|single-lookahead|cuboid-lookahead|train-lookahead [RUNS_DIR]}"
+set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|single-demos|cuboid-demos|train-demos|single-lookahead|cuboid-lookahead|train-lookahead|single-search|cuboid-search|train-search [RUNS_DIR]}"
 runs="${2:-runs}"
 case "$set_name" in
-    *-demos|*-lookahead)
+    *-demos|*-lookahead|*-search)
         objects="${set_name%-*}"
-        if [ "${set_name##*-}" = lookahead ]; then
+        search=()
+        if [ "${set_name##*-}" = search ]; then
+            run_dir="$runs/low_${objects}_search"
+            demos="$runs/demos_${objects}_search.npz"
+            sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
+                --policy lookahead --keep-search --no-progress
+            search=(--search-data)
+        elif [ "${set_name##*-}" = lookahead ]; then
             run_dir="$runs/low_${objects}_lookahead"
             demos="$runs/demos_${objects}_lookahead.npz"
             sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
@@ -57,14 +70,14 @@ case "$set_name" in
         fi
         exec sadem train low --out "$run_dir" "${flags[@]}" --preset cpu-object \
             --learning-rate 3e-4 --critic-updates-per-step 0.5 --demos "$demos" \
-            --demo-ratio 0.5 --bc-weight 0.1
+            --demo-ratio 0.5 --bc-weight 0.1 "${search[@]}"
         ;;
 esac
 case "$set_name" in
     single) objects=single; steps=500000; switch=127362 ;;
     cuboid) objects=cuboid; steps=1000000; switch=94193 ;;
     cuboid-from-single) objects=cuboid; steps=1000000; switch=0 ;;
-    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead (SET: single, cuboid, train)" >&2; exit 2 ;;
+    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search (SET: single, cuboid, train)" >&2; exit 2 ;;
 esac
 run_dir="$runs/low_${set_name//-/_}"
 common=(--preset cpu --objects "$objects" --stiffness mixed --action-type mixed

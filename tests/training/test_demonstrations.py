@@ -28,15 +28,24 @@ def demos(tmp_path_factory):
 def test_a_build_resumes_and_extends_and_refuses_other_settings(demos, tmp_path):
     first = Demonstrations.load(demos)
     assert first.episodes_played == first.episodes_kept == 3
-    assert len(first) == len(first.rewards) == first.obs["object_points"].shape[0] >= 3
-    assert first.dones.sum() + first.timeouts.sum() == 3  # one end per episode
+    assert (
+        len(first)
+        == len(first.demonstrated.rewards)
+        == first.demonstrated.obs["object_points"].shape[0]
+        >= 3
+    )
+    assert (
+        first.demonstrated.dones.sum() + first.demonstrated.timeouts.sum() == 3
+    )  # one end per episode
     copy = tmp_path / "d.npz"
     copy.write_bytes(demos.read_bytes())
     more = build_demonstrations(
         copy, DemonstrationConfig(**{**vars(CONFIG), "episodes": 4}), progress=False
     )
     assert more.episodes_played == 4 and len(more) > len(first)
-    np.testing.assert_array_equal(more.actions[: len(first)], first.actions)
+    np.testing.assert_array_equal(
+        more.demonstrated.actions[: len(first)], first.demonstrated.actions
+    )
     other = DemonstrationConfig(**{**vars(CONFIG), "layout": "random"})
     with pytest.raises(ValueError, match="layout: 'fixed' in the file, 'random' asked"):
         build_demonstrations(copy, other, progress=False)
@@ -59,7 +68,7 @@ def test_batches_mix_demonstrations_and_online_data(demos):
     model.learn(10)  # some online data
     batch, n_demo = model._sample(16)
     assert n_demo == 8 and batch.actions.shape == (16, 4)
-    recorded = {tuple(np.round(a, 5)) for a in Demonstrations.load(demos).actions}
+    recorded = {tuple(np.round(a, 5)) for a in Demonstrations.load(demos).demonstrated.actions}
     assert all(tuple(np.round(a, 5)) in recorded for a in batch.actions[:8].numpy())
 
 
@@ -136,3 +145,82 @@ def test_a_lookahead_build_records_its_demonstrator_and_refuses_another(tmp_path
         build_demonstrations(path, scripted, progress=False)
     with pytest.raises(ValueError, match="unknown demonstrator 'oracle'"):
         DemonstrationConfig(policy="oracle")
+
+
+def test_search_transitions_are_the_one_step_outcomes_at_each_searched_state(tmp_path):
+    path = tmp_path / "search.npz"
+    config = DemonstrationConfig(
+        n_object_points=32,
+        n_env_points=32,
+        episodes=2,
+        keep="all",
+        policy="lookahead",
+        candidates=3,
+        search_steps=1,
+        keep_search=True,
+    )
+    build_demonstrations(path, config, progress=False)
+    demos = Demonstrations.load(path)
+    shown, search = demos.demonstrated, demos.search
+    # One searched state per episode (the first), up to 4 rollouts from it.
+    starts = np.flatnonzero(np.r_[1.0, (shown.dones + shown.timeouts)[:-1]])
+    assert len(starts) == 2 and 2 <= len(search) <= 8
+    for key in ("object_points", "env_points"):
+        states = {shown.obs[key][i].tobytes() for i in starts}
+        assert {row.tobytes() for row in search.obs[key]} == states
+    assert len({tuple(a) for a in search.actions}) > 2  # different actions at the same state
+    # The demonstrated first step is one of them, with the same outcome (a snapshot replays).
+    for i in starts:
+        same = np.flatnonzero(
+            (search.actions == shown.actions[i]).all(axis=1)
+            & (search.obs["object_points"] == shown.obs["object_points"][i]).all(axis=(1, 2))
+        )
+        assert len(same) >= 1
+        j = same[0]
+        assert search.rewards[j] == pytest.approx(shown.rewards[i])
+        np.testing.assert_allclose(
+            search.next_obs["object_points"][j], shown.next_obs["object_points"][i], atol=1e-6
+        )
+    with pytest.raises(ValueError, match="keep_search needs the lookahead demonstrator"):
+        DemonstrationConfig(keep_search=True)
+
+
+def test_search_data_starts_the_replay_buffer_and_is_refused_without_it(tmp_path, demos):
+    from sadem.training.loop import train
+    from sadem.training.run import RunConfig
+
+    path = tmp_path / "search.npz"
+    config = DemonstrationConfig(
+        n_object_points=32,
+        n_env_points=32,
+        episodes=1,
+        keep="all",
+        policy="lookahead",
+        candidates=3,
+        search_steps=1,
+        keep_search=True,
+    )
+    n_search = len(build_demonstrations(path, config, progress=False).search)
+    agent = get_preset("cpu", learning_starts=100, n_object_points=32, n_env_points=32)
+    run = RunConfig(
+        objects="single",
+        layout="fixed",
+        total_steps=3,
+        checkpoint_every=3,
+        eval_every=0,
+        demos=str(path),
+        search_data=True,
+    )
+    model = train(run, tmp_path / "run", agent=agent, progress=False)
+    assert model.replay_buffer.size() == n_search + 3
+    actions = model.replay_buffer.actions[:n_search, 0]
+    np.testing.assert_allclose(actions, Demonstrations.load(path).search.actions, atol=1e-6)
+    with pytest.raises(ValueError, match="d.npz holds no search transitions"):
+        train(
+            RunConfig(**{**vars(run), "demos": str(demos)}),
+            tmp_path / "other",
+            agent=agent,
+            progress=False,
+        )
+    with pytest.raises(ValueError, match="search_data needs a demonstration file"):
+        RunConfig(search_data=True)

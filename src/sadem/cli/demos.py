@@ -47,6 +47,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="lookahead: the first steps of an episode at which it searches",
     )
     build.add_argument(
+        "--keep-search",
+        action="store_true",
+        help="lookahead: also keep the first step of every rollout of its search (the "
+        "online data of sadem train low --search-data)",
+    )
+    build.add_argument(
         "--keep", choices=("success", "all"), default="success", help="which episodes to keep"
     )
     build.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -69,10 +75,12 @@ def _build(args: argparse.Namespace) -> int:
         candidates=args.candidates,
         search_steps=args.search_steps,
         keep=args.keep,
+        keep_search=args.keep_search,
     )
     demos = build_demonstrations(args.out, config, progress=not args.no_progress)
     print(
         f"{args.out}: {demos.episodes_kept} of {demos.episodes_played} episodes kept, "
         f"{len(demos)} transitions"
+        + (f", {len(demos.search)} search transitions" if args.keep_search else "")
     )
     return 0

@@ -136,6 +136,14 @@ def _run_flags(low: argparse.ArgumentParser) -> None:
         help="demonstrations (sadem demos build) sampled with the online data",
     )
     low.add_argument(
+        "--search-data",
+        action="store_const",
+        const=True,
+        default=None,
+        help="start the replay buffer with the --demos file's search transitions (a "
+        "lookahead build with --keep-search; new runs)",
+    )
+    low.add_argument(
         "--demo-ratio",
         type=float,
         default=None,

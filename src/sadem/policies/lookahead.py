@@ -15,6 +15,11 @@ searching (the simulator replays that rollout). Its use is demonstrations for th
 replay buffer (``sadem demos build --policy lookahead``) and a reference level
 (``sadem eval low --baseline lookahead``); a robot has no such simulator.
 
+With ``record``, every rollout's first step is kept in :attr:`LookaheadPolicy.transitions`
+as ``(obs, action, reward, next_obs, terminated, truncated)``: a searched state's
+one-step outcomes of up to ``candidates + 1`` different actions, the contrast between
+points that an agent's critic cannot get from the demonstrated actions alone.
+
 Candidates are half local (the base action's direction turned by up to
 ``local_angle`` at one of the 8 object points nearest the base action's point) and
 half global (a uniformly drawn point and a uniformly drawn direction), all from a
@@ -31,7 +36,10 @@ from sadem.envs.manipulate import EnvSnapshot, ManipulateEnv
 from sadem.policies.base import Policy
 from sadem.policies.scripted import ScriptedPolicy
 
-__all__ = ["LookaheadPolicy", "RolloutOutcome"]
+__all__ = ["LookaheadPolicy", "RolloutOutcome", "Transition"]
+
+Transition = tuple[dict[str, np.ndarray], np.ndarray, float, dict[str, np.ndarray], bool, bool]
+"""``(obs, action, reward, next_obs, terminated, truncated)``."""
 
 
 class RolloutOutcome(NamedTuple):
@@ -58,6 +66,7 @@ class LookaheadPolicy:
             base policy).
         local_angle: the largest turn (rad) of a local candidate's direction.
         seed: the candidates' generator.
+        record: keep every rollout's first step in :attr:`transitions`.
     """
 
     def __init__(
@@ -68,6 +77,7 @@ class LookaheadPolicy:
         search_steps: int = 3,
         local_angle: float = 0.5,
         seed: int = 0,
+        record: bool = False,
     ) -> None:
         if not isinstance(env, ManipulateEnv):
             raise TypeError(
@@ -87,6 +97,9 @@ class LookaheadPolicy:
         self._solved_episode: int | None = None
         self.rollouts = 0
         """Rollouts run so far (a measure of the search's cost)."""
+        self.record = record
+        self.transitions: list[Transition] = []
+        """With ``record``: the first step of every rollout run so far."""
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         snapshot = self.env.snapshot()
@@ -95,7 +108,7 @@ class LookaheadPolicy:
             return base_action
         best_action, best = base_action, None
         for action in [base_action, *self._candidates(obs, base_action)]:
-            outcome = self._rollout(snapshot, action)
+            outcome = self._rollout(snapshot, obs, action)
             if outcome.better_than(best):
                 best_action, best = action, outcome
             if outcome.success:
@@ -104,11 +117,18 @@ class LookaheadPolicy:
         self.env.restore(snapshot)
         return best_action
 
-    def _rollout(self, snapshot: EnvSnapshot, action: np.ndarray) -> RolloutOutcome:
+    def _rollout(
+        self, snapshot: EnvSnapshot, obs: dict[str, np.ndarray], action: np.ndarray
+    ) -> RolloutOutcome:
         self.rollouts += 1
         env = self.env
         env.restore(snapshot)
-        obs, _, terminated, truncated, info = env.step(action)
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        if self.record:
+            self.transitions.append(
+                (obs, action, float(reward), next_obs, bool(terminated), bool(truncated))
+            )
+        obs = next_obs
         while not (terminated or truncated):
             obs, _, terminated, truncated, info = env.step(self.base.act(obs))
         distance = 1.0 if info["out_of_bounds"] else float(info["distance"])

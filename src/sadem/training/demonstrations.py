@@ -13,6 +13,13 @@ the file (:func:`fill_buffer`), so one file serves every preset with the same cl
 sizes. Keeping only successful episodes scores a flip demonstration by its whole
 episode, setup pushes included, not by its single greedy steps.
 
+With ``keep_search`` a lookahead build also keeps its *search transitions*: the first
+step of every rollout it ran, in every episode, successful or not. Each searched state
+then comes with the one-step outcomes of up to ``candidates + 1`` different actions.
+They are off-policy data for the online half of the replay buffer
+(``sadem train low --search-data``), not demonstrations: no behaviour-cloning or margin
+term sees them.
+
 ``build_demonstrations`` is resumable: it rewrites the file (atomically) every ``save_every``
 episodes, and a rerun with the same settings continues after the last episode written.
 """
@@ -31,10 +38,12 @@ from tqdm.auto import tqdm
 
 from sadem.core.io import atomic_path, open_npz
 from sadem.policies.base import Policy
-from sadem.policies.lookahead import LookaheadPolicy
+from sadem.policies.lookahead import LookaheadPolicy, Transition
 from sadem.policies.scripted import ScriptedPolicy
 
 FORMAT = "sadem.demos/1"
+SEARCH = "search/"
+"""The search transitions' arrays are named ``search/actions``, ``search/obs/...``."""
 DEMONSTRATORS = ("scripted", "lookahead")
 SEED_BASE = 5_000_000
 """Demonstration scenes use seeds from here: far from training, validation (1e6) and
@@ -60,6 +69,8 @@ class DemonstrationConfig:
     """Lookahead only: actions tried besides the scripted one at each searched step."""
     search_steps: int = 3
     """Lookahead only: the steps of an episode at which it searches."""
+    keep_search: bool = False
+    """Lookahead only: also keep the first step of every rollout of its search."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -70,46 +81,92 @@ class DemonstrationConfig:
             raise ValueError(
                 f"unknown demonstrator {self.policy!r}; use one of {list(DEMONSTRATORS)}"
             )
+        if self.keep_search and self.policy != "lookahead":
+            raise ValueError(f"keep_search needs the lookahead demonstrator, not {self.policy!r}")
 
 
 @dataclass
-class Demonstrations:
-    """Transitions: ``obs`` / ``next_obs`` ``{key: (T, ...)}``, ``actions (T, 4)``,
-    ``rewards (T,)``, ``dones (T,)`` (terminated), ``timeouts (T,)`` (truncated);
-    ``episodes_played`` episodes were played to get them."""
+class Transitions:
+    """``obs`` / ``next_obs`` ``{key: (T, ...)}``, ``actions (T, 4)``, ``rewards (T,)``,
+    ``dones (T,)`` (terminated), ``timeouts (T,)`` (truncated)."""
 
-    config: DemonstrationConfig
     obs: dict[str, np.ndarray]
     next_obs: dict[str, np.ndarray]
     actions: np.ndarray
     rewards: np.ndarray
     dones: np.ndarray
     timeouts: np.ndarray
-    episodes_played: int
-    episodes_kept: int
+
+    @classmethod
+    def empty(cls) -> Transitions:
+        return cls({}, {}, np.zeros((0, 4), np.float32), *(np.zeros(0) for _ in range(3)))
 
     def __len__(self) -> int:
         return len(self.actions)
 
+    def extend(self, steps: list[Transition]) -> None:
+        """Add ``steps`` (one concatenation per array, whatever their number)."""
+        if not steps:
+            return
+        for key in steps[0][0]:
+            for store, column in ((self.obs, 0), (self.next_obs, 3)):
+                rows = np.stack([np.asarray(t[column][key]) for t in steps])
+                store[key] = rows if key not in store else np.concatenate([store[key], rows])
+        self.actions = np.concatenate([self.actions, np.stack([t[1] for t in steps])])
+        self.rewards = np.concatenate([self.rewards, [t[2] for t in steps]])
+        self.dones = np.concatenate([self.dones, [float(t[4]) for t in steps]])
+        self.timeouts = np.concatenate([self.timeouts, [float(t[5]) for t in steps]])
+
+    def arrays(self, prefix: str) -> dict[str, np.ndarray]:
+        """The arrays to save, their names starting with ``prefix``."""
+        out = {f"{prefix}obs/{k}": v for k, v in self.obs.items()}
+        out |= {f"{prefix}next_obs/{k}": v for k, v in self.next_obs.items()}
+        for name in ("actions", "rewards", "dones", "timeouts"):
+            out[prefix + name] = getattr(self, name)
+        return out
+
+    @classmethod
+    def from_arrays(cls, data: Any, prefix: str) -> Transitions:
+        """What :meth:`arrays` saved under ``prefix`` (empty where nothing was)."""
+        if prefix + "actions" not in data.files:
+            return cls.empty()
+
+        def group(name: str) -> dict[str, np.ndarray]:
+            start = f"{prefix}{name}/"
+            return {k[len(start) :]: data[k] for k in data.files if k.startswith(start)}
+
+        names = ("actions", "rewards", "dones", "timeouts")
+        return cls(group("obs"), group("next_obs"), *(data[prefix + n] for n in names))
+
+
+@dataclass
+class Demonstrations:
+    """The ``demonstrated`` transitions of the kept episodes, in the order they were
+    played, and (``keep_search``) the ``search`` transitions: the first step of every
+    rollout of the lookahead's search, in every episode played. ``episodes_played``
+    episodes were played to get them."""
+
+    config: DemonstrationConfig
+    demonstrated: Transitions
+    search: Transitions
+    episodes_played: int
+    episodes_kept: int
+
+    def __len__(self) -> int:
+        return len(self.demonstrated)
+
     def save(self, path: str | Path) -> None:
-        arrays = {f"obs/{k}": v for k, v in self.obs.items()}
-        arrays |= {f"next_obs/{k}": v for k, v in self.next_obs.items()}
         meta = {
             "format": FORMAT,
             "config": asdict(self.config),
             "episodes_played": self.episodes_played,
             "episodes_kept": self.episodes_kept,
         }
+        arrays = self.demonstrated.arrays("")
+        if len(self.search):
+            arrays |= self.search.arrays(SEARCH)
         with atomic_path(path) as tmp:
-            np.savez_compressed(
-                tmp,
-                meta=np.array(json.dumps(meta)),
-                actions=self.actions,
-                rewards=self.rewards,
-                dones=self.dones,
-                timeouts=self.timeouts,
-                **arrays,
-            )
+            np.savez_compressed(tmp, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> Demonstrations:
@@ -119,45 +176,13 @@ class Demonstrations:
             meta = json.loads(str(data["meta"]))
             if meta.get("format") != FORMAT:
                 raise ValueError(f"{path} has format {meta.get('format')!r}, expected {FORMAT!r}")
-
-            def group(prefix: str) -> dict[str, np.ndarray]:
-                return {k.split("/", 1)[1]: data[k] for k in data.files if k.startswith(prefix)}
-
             return cls(
                 DemonstrationConfig(**meta["config"]),
-                group("obs/"),
-                group("next_obs/"),
-                data["actions"],
-                data["rewards"],
-                data["dones"],
-                data["timeouts"],
+                Transitions.from_arrays(data, ""),
+                Transitions.from_arrays(data, SEARCH),
                 int(meta["episodes_played"]),
                 int(meta["episodes_kept"]),
             )
-
-
-def _empty(config: DemonstrationConfig) -> Demonstrations:
-    return Demonstrations(
-        config, {}, {}, np.zeros((0, 4), np.float32), *(np.zeros(0) for _ in range(3)), 0, 0
-    )
-
-
-def _append(
-    demos: Demonstrations, episodes: list[list[tuple[dict, np.ndarray, float, dict, bool, bool]]]
-) -> None:
-    """Add the transitions ``(obs, action, reward, next_obs, done, timeout)`` of
-    ``episodes`` (one concatenation per array, whatever their number)."""
-    steps = [t for episode in episodes for t in episode]
-    if not steps:
-        return
-    for key in steps[0][0]:
-        for store, column in ((demos.obs, 0), (demos.next_obs, 3)):
-            rows = np.stack([np.asarray(t[column][key]) for t in steps])
-            store[key] = rows if key not in store else np.concatenate([store[key], rows])
-    demos.actions = np.concatenate([demos.actions, np.stack([t[1] for t in steps])])
-    demos.rewards = np.concatenate([demos.rewards, [t[2] for t in steps]])
-    demos.dones = np.concatenate([demos.dones, [float(t[4]) for t in steps]])
-    demos.timeouts = np.concatenate([demos.timeouts, [float(t[5]) for t in steps]])
 
 
 def _demonstrator(env: gym.Env, config: DemonstrationConfig, seed: int) -> Policy:
@@ -169,8 +194,16 @@ def _demonstrator(env: gym.Env, config: DemonstrationConfig, seed: int) -> Polic
             candidates=config.candidates,
             search_steps=config.search_steps,
             seed=seed,
+            record=config.keep_search,
         )
     return ScriptedPolicy()
+
+
+def _flush(demos: Demonstrations, pending: list, pending_search: list) -> None:
+    demos.demonstrated.extend(pending)
+    demos.search.extend(pending_search)
+    pending.clear()
+    pending_search.clear()
 
 
 def build_demonstrations(
@@ -192,7 +225,7 @@ def build_demonstrations(
             raise ValueError(f"{path} was built with other settings ({'; '.join(diff)})")
         demos.config = config
     else:
-        demos = _empty(config)
+        demos = Demonstrations(config, Transitions.empty(), Transitions.empty(), 0, 0)
     env = gym.make(
         "sadem/Manipulate-v0",
         objects=config.objects,
@@ -202,7 +235,8 @@ def build_demonstrations(
         n_object_points=config.n_object_points,
         n_env_points=config.n_env_points,
     )
-    pending: list = []
+    pending: list[Transition] = []
+    pending_search: list[Transition] = []
     todo = range(demos.episodes_played, config.episodes)
     # Redrawn once a minute into a log file (a line per episode otherwise).
     bar = tqdm(
@@ -226,27 +260,26 @@ def build_demonstrations(
                 obs, done = next_obs, terminated or truncated
             demos.episodes_played += 1
             if config.keep == "all" or info["is_success"]:
-                pending.append(episode)
+                pending.extend(episode)
                 demos.episodes_kept += 1
-            bar.set_postfix(
-                kept=demos.episodes_kept, transitions=len(demos) + sum(map(len, pending))
-            )
+            if isinstance(policy, LookaheadPolicy):
+                pending_search.extend(policy.transitions)
+            bar.set_postfix(kept=demos.episodes_kept, transitions=len(demos) + len(pending))
             if demos.episodes_played % save_every == 0:
-                _append(demos, pending)
-                pending = []
+                _flush(demos, pending, pending_search)
                 demos.save(path)
     finally:
         env.close()
-    _append(demos, pending)
+    _flush(demos, pending, pending_search)
     demos.save(path)
     return demos
 
 
-def fill_buffer(buffer: Any, demos: Demonstrations) -> None:
+def fill_buffer(buffer: Any, demos: Transitions) -> None:
     """Add every transition of ``demos`` to a :class:`~sadem.agents.td3.HybridReplayBuffer`
     (one env), planning its geometry with the buffer's backbone and frame."""
     if buffer.n_envs != 1:
-        raise ValueError(f"a demonstration buffer holds one env, got n_envs={buffer.n_envs}")
+        raise ValueError(f"transitions fill a buffer of one env, got n_envs={buffer.n_envs}")
     spaces = buffer.observation_space.spaces
     for key, space in spaces.items():
         shape = demos.obs[key].shape[1:] if key in demos.obs else None

@@ -73,8 +73,20 @@ def demonstration_buffer(model: Any, path: Path) -> Any:
         n_envs=1,
         **model.replay_buffer_kwargs,
     )
-    fill_buffer(buffer, demos)
+    fill_buffer(buffer, demos.demonstrated)
     return buffer
+
+
+def add_search_transitions(model: Any, path: Path) -> int:
+    """Add the search transitions of demonstration file ``path`` to ``model``'s replay
+    buffer; returns their number. A file without them raises ValueError naming it."""
+    search = Demonstrations.load(path).search
+    if not len(search):
+        raise ValueError(
+            f"{path} holds no search transitions (build it with --policy lookahead --keep-search)"
+        )
+    fill_buffer(model.replay_buffer, search)
+    return len(search)
 
 
 def train(
@@ -157,6 +169,8 @@ def train(
             raise ValueError("demo_ratio > 0 needs demonstrations (--demos FILE)")
         if init_from is not None:
             config["init_from"] = load_networks(model, init_from, run.preset)
+        if run.search_data:
+            config["search_transitions"] = add_search_transitions(model, Path(run.demos))
         run_dir.mkdir(parents=True, exist_ok=True)
         done = 0
     if run.demos is not None:

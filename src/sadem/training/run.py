@@ -57,6 +57,9 @@ class RunConfig:
     env: str = MANIPULATE
     demos: str | None = None
     """A demonstration file (``sadem demos build``) sampled with the online data."""
+    search_data: bool = False
+    """Start the online replay buffer with the demonstration file's search transitions
+    (a lookahead build with ``keep_search``)."""
     ablation: str | None = None
     """A high-level ablation (:data:`ABLATIONS`), or ``None`` for the full method."""
     adhesive: bool = False
@@ -69,6 +72,11 @@ class RunConfig:
         for name in ("eval_every", "eval_episodes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.search_data and (self.demos is None or self.n_envs != 1):
+            raise ValueError(
+                f"search_data needs a demonstration file and n_envs=1, got demos={self.demos!r}, "
+                f"n_envs={self.n_envs}"
+            )
         if self.ablation is not None:
             check_choice("ablation", self.ablation, ABLATIONS)
             if self.env != DECIDE:
