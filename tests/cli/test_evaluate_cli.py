@@ -51,7 +51,8 @@ def test_plot_curves_bad_runs_are_clean_errors(tmp_path, capsys):
 
 
 def test_demo_with_the_scripted_strategies(tmp_path, capsys):
-    assert main(["demo", "--scripted", "--episodes", "2", "--out", str(tmp_path / "demo")]) == 0
+    argv = ["demo", "--scripted", "--low-level-only", "--episodes", "2"]
+    assert main([*argv, "--out", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out
     assert "rigid" in out and "soft" in out and "success" in out
     gifs = sorted((tmp_path / "demo").glob("episode_*.gif"))
@@ -64,11 +65,16 @@ def test_demo_with_the_scripted_strategies(tmp_path, capsys):
             assert gif.info["duration"] == 100
 
 
-def test_demo_without_arguments_runs(tmp_path, capsys, monkeypatch):
+def test_demo_without_arguments_runs_the_whole_system(tmp_path, capsys, monkeypatch):
+    from sadem.agents.checkpoint import shipped_high_level
+
     monkeypatch.chdir(tmp_path)
     assert main(["demo", "--episodes", "1"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("policy: ") and "success" in out
+    if shipped_high_level().is_file():
+        assert "high level: checkpoint" in out and "decided: " in out
+    assert main(["demo", "--low-level-only", "--high-checkpoint", "x.zip"]) == 2
 
 
 def test_critic_map_marks_the_chosen_point(tmp_path):

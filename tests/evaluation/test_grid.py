@@ -33,7 +33,7 @@ def test_a_killed_grid_continues_and_workers_give_the_same_results(tmp_path):
     }
 
 
-def test_eval_full_prints_one_json_object_and_report_reads_it(tmp_path, capsys):
+def test_eval_full_prints_one_json_object_and_report_reads_it(tmp_path, capsys, monkeypatch):
     argv = ["eval", "full", "--dataset", "single", "--stiffness", "rigid", "--method", "scripted"]
     argv += ["--episodes", "2", "--out", str(tmp_path / "grid"), "--json"]
     assert main(argv) == 0
@@ -44,8 +44,13 @@ def test_eval_full_prints_one_json_object_and_report_reads_it(tmp_path, capsys):
     assert "| single | rigid | scripted | 2 |" in text
     assert out.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
     assert main(["eval", "full", "--method", "greedy", "--out", str(tmp_path / "x")]) == 2
+    from sadem.agents.checkpoint import shipped_low_level
+    from sadem.evaluation.grid import Checkpoints
+
+    low = Checkpoints(low={"sadem": str(shipped_low_level())})
+    monkeypatch.setattr("sadem.agents.checkpoint.SHIPPED_CHECKPOINTS", tmp_path / "none")
     with pytest.raises(ValueError, match="method 'sadem' needs a high-level checkpoint"):
-        run_grid([Cell("single", "rigid", "sadem")], 1, 0, tmp_path / "y", progress=False)
+        run_grid([Cell("single", "rigid", "sadem")], 1, 0, tmp_path / "y", low, progress=False)
 
 
 def test_wilson_intervals():
@@ -92,12 +97,26 @@ def test_ray_tasks_give_the_same_results_as_local_processes(tmp_path):
     assert on_ray == local
 
 
-def test_each_method_finds_its_checkpoint():
+def test_each_method_finds_its_checkpoint(tmp_path, monkeypatch):
     from sadem.evaluation.grid import Checkpoints
 
-    given = Checkpoints(low={"sadem": "a.zip", "hacman": "h.zip"})
+    given = Checkpoints(high="hi.zip", low={"sadem": "a.zip", "hacman": "h.zip"})
     assert given.low_for("sadem-low", "single") == "a.zip"
     assert given.low_for("hacman", "single") == "h.zip"
+    assert given.high_level() == "hi.zip"
     assert Checkpoints().low_for("sadem", "single").endswith("low_single.zip")
-    with pytest.raises(ValueError, match="--low-checkpoint successive-adhesive=PATH"):
+    # What ships is found by name; what does not is asked for.
+    monkeypatch.setattr("sadem.agents.checkpoint.SHIPPED_CHECKPOINTS", tmp_path)
+    (tmp_path / "regress_contact.zip").write_bytes(b"")
+    (tmp_path / "high.zip").write_bytes(b"")
+    assert Checkpoints().low_for("regress-contact", "cuboid") == str(
+        tmp_path / "regress_contact.zip"
+    )
+    assert Checkpoints().high_level() == str(tmp_path / "high.zip")
+    with pytest.raises(
+        ValueError, match="none is shipped.*--low-checkpoint successive-adhesive=PATH"
+    ):
         given.low_for("successive-adhesive", "single")
+    (tmp_path / "high.zip").unlink()
+    with pytest.raises(ValueError, match="needs a high-level checkpoint .*none is shipped"):
+        Checkpoints().high_level()

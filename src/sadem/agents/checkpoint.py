@@ -35,6 +35,8 @@ __all__ = [
     "save_checkpoint",
     "agent_level",
     "require_level",
+    "shipped",
+    "shipped_high_level",
     "shipped_low_level",
     "write_latest",
 ]
@@ -179,3 +181,14 @@ def shipped_low_level(objects: str | None = None) -> Path:
         if objects in OBJECT_SETS and own.is_file():
             return own
     return SHIPPED_CHECKPOINTS / "low_single.zip"
+
+
+def shipped_high_level() -> Path:
+    """The shipped high-level checkpoint (``high.zip``); it may not exist in a bare install."""
+    return SHIPPED_CHECKPOINTS / "high.zip"
+
+
+def shipped(name: str) -> Path | None:
+    """The shipped checkpoint ``<name>.zip`` (e.g. a baseline's), or ``None``."""
+    path = SHIPPED_CHECKPOINTS / f"{name}.zip"
+    return path if path.is_file() else None

@@ -11,9 +11,12 @@ from sadem.cli.args import non_negative_int, positive_int
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
     demo = subparsers.add_parser(
         "demo",
-        help="run the low-level agent on a few random scenes: table, videos, critic maps",
-        description="Run a low-level policy on a few random scenes (rigid ones poked, soft ones "
-        "flipped), print one row per episode and write a GIF per episode to the output folder.",
+        help="run SA-DEM on a few random scenes: table, videos, critic maps",
+        description="Run the whole system on a few random scenes (press the object, decide "
+        "the target pose and strategy with the high-level agent, manipulate toward it with "
+        "the low-level policy), or with --low-level-only the low-level policy alone (rigid "
+        "objects poked, soft ones flipped, toward Manipulate-v0's targets); print one row "
+        "per episode and write a GIF per episode to the output folder.",
     )
     demo.add_argument(
         "--checkpoint",
@@ -42,15 +45,25 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--high-checkpoint",
         type=Path,
         default=None,
-        help="a high-level agent: each episode is then the whole system (presses, decision, "
-        "manipulation toward the decided target)",
+        help="the high-level agent of the whole system (default: the shipped one)",
+    )
+    demo.add_argument(
+        "--low-level-only",
+        action="store_true",
+        help="no presses and no decision: the low-level policy toward Manipulate-v0's targets "
+        "(--stiffness and --action-type as given)",
     )
     demo.add_argument("--out", type=Path, default=Path("demo_out"), help="folder of the outputs")
     demo.set_defaults(func=_demo)
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from sadem.agents.checkpoint import load_low_level, require_level, shipped_low_level
+    from sadem.agents.checkpoint import (
+        load_low_level,
+        require_level,
+        shipped_high_level,
+        shipped_low_level,
+    )
     from sadem.agents.config import get_preset
     from sadem.evaluation.demo import DemoConfig, format_rows, run_demo
     from sadem.evaluation.video import VideoConfig
@@ -87,12 +100,20 @@ def _demo(args: argparse.Namespace) -> int:
         **sizes,
     )
     high = decide = None
-    if args.high_checkpoint is not None:
+    if args.low_level_only and args.high_checkpoint is not None:
+        raise ValueError("--low-level-only runs no high-level agent: drop --high-checkpoint")
+    high_path = args.high_checkpoint
+    if high_path is None and not args.low_level_only:
+        high_path = shipped_high_level()
+        if not high_path.is_file():
+            high_path = None
+            print("high level: none is shipped in this install; the low level alone")
+    if high_path is not None:
         import gymnasium as gym
 
         from sadem.envs.decide import NormalizedDecisions
 
-        decider = load_low_level(args.high_checkpoint)
+        decider = load_low_level(high_path)
         require_level(decider, "high")
         spaces = decider.model.observation_space.spaces
         decide = NormalizedDecisions(
@@ -105,7 +126,7 @@ def _demo(args: argparse.Namespace) -> int:
             )
         )
         high = checkpoint_policy(decider.model)
-        print(f"high level: checkpoint {args.high_checkpoint}")
+        print(f"high level: checkpoint {high_path}")
     rows, no_video = run_demo(policy, args.out, cfg, high, decide)
     print(format_rows(rows))
     print(no_video or f"videos in {args.out}/")

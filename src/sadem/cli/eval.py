@@ -70,7 +70,10 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "and the strategy chosen by stiffness.",
     )
     high.add_argument(
-        "--checkpoint", type=Path, required=True, help="high-level model .zip or run directory"
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="high-level model .zip or run directory (default: the shipped agent)",
     )
     high.add_argument(
         "--low-checkpoint",
@@ -114,14 +117,18 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         metavar="ADDRESS",
         help="run the cells as Ray tasks on the cluster at ADDRESS ('local': ray.init() here)",
     )
-    full.add_argument("--high-checkpoint", default=None, help="high-level agent (method sadem)")
+    full.add_argument(
+        "--high-checkpoint",
+        default=None,
+        help="high-level agent of method sadem (default: the shipped one)",
+    )
     full.add_argument(
         "--low-checkpoint",
         action="append",
         default=None,
         metavar="METHOD=PATH",
         help="a low-level agent by method, e.g. hacman=runs/hacman (repeatable; sadem-low "
-        "defaults to the shipped agent of each dataset)",
+        "defaults to the shipped agent of each dataset, a baseline to its shipped agent)",
     )
     full.add_argument("--out", type=Path, default=Path("eval_full"), help="folder of the cells")
     full.add_argument("--json", action="store_true", help="print one JSON object last")
@@ -242,13 +249,20 @@ def _eval_high(args: argparse.Namespace) -> int:
     import gymnasium as gym
     from tqdm.auto import tqdm
 
-    from sadem.agents.checkpoint import load_low_level, require_level, shipped_low_level
+    from sadem.agents.checkpoint import (
+        load_low_level,
+        require_level,
+        shipped_high_level,
+        shipped_low_level,
+    )
     from sadem.core.io import atomic_write_text
     from sadem.envs.decide import NormalizedDecisions
     from sadem.pipeline.episode import run_pipeline_episode, summarize
     from sadem.policies.checkpoint import CheckpointPolicy
 
-    high = load_low_level(args.checkpoint)
+    if args.checkpoint is None and not shipped_high_level().is_file():
+        raise ValueError("no high-level agent is shipped in this install: give --checkpoint")
+    high = load_low_level(args.checkpoint or shipped_high_level())
     require_level(high, "high")
     objects = args.objects or high.meta.trained_on.get("objects", "train")
     layout = args.layout or high.meta.trained_on.get("layout", "fixed")

@@ -33,7 +33,13 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-from sadem.agents.checkpoint import load_low_level, require_level, shipped_low_level
+from sadem.agents.checkpoint import (
+    load_low_level,
+    require_level,
+    shipped,
+    shipped_high_level,
+    shipped_low_level,
+)
 from sadem.agents.config import get_preset
 from sadem.core.types import STIFFNESS_KINDS, check_choice
 from sadem.envs.decide import NormalizedDecisions
@@ -76,8 +82,8 @@ class Checkpoints:
     def low_for(self, method: str, dataset: str) -> str:
         """The low-level checkpoint of ``method``: given by its name (``sadem`` and
         ``sadem-low`` share theirs), else, for those two, the one shipped for
-        ``dataset``. The baselines are trained agents of their own (``successive-adhesive``
-        is SA-DEM's agent trained without returns), so they must be given."""
+        ``dataset``, and for a baseline the one shipped for it (trained on the single
+        object: ``successive-adhesive`` is SA-DEM's agent trained without returns)."""
         given = self.low or {}
         shared = ("sadem", "sadem-low")
         for key in (method, *(shared if method in shared else ())):
@@ -85,7 +91,23 @@ class Checkpoints:
                 return given[key]
         if method in shared:
             return str(shipped_low_level(dataset))
-        raise ValueError(f"method {method!r} needs its checkpoint: --low-checkpoint {method}=PATH")
+        own = shipped(method.replace("-", "_"))
+        if own is None:
+            raise ValueError(
+                f"method {method!r} needs its checkpoint (none is shipped): "
+                f"--low-checkpoint {method}=PATH"
+            )
+        return str(own)
+
+    def high_level(self) -> str:
+        """The high-level checkpoint: the one given, else the shipped one."""
+        if self.high is not None:
+            return self.high
+        if not shipped_high_level().is_file():
+            raise ValueError(
+                "method 'sadem' needs a high-level checkpoint (--high-checkpoint); none is shipped"
+            )
+        return str(shipped_high_level())
 
 
 def episode_kind(cell: Cell, i: int) -> str:
@@ -127,9 +149,7 @@ class _Runner:
         ).unwrapped
         self.decide = self.high = None
         if cell.method == "sadem":
-            if checkpoints.high is None:
-                raise ValueError("method 'sadem' needs a high-level checkpoint (--high-checkpoint)")
-            high = load_low_level(checkpoints.high)
+            high = load_low_level(checkpoints.high_level())
             require_level(high, "high")
             spaces = high.model.observation_space.spaces
             self.decide = NormalizedDecisions(
