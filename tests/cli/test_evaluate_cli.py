@@ -122,3 +122,24 @@ def test_demo_runs_the_whole_system_with_a_high_level_agent(tmp_path, capsys):
     assert "high level: checkpoint" in out and "decided: " in out
     # A low-level agent is not a high-level one.
     assert main(["demo", "--high-checkpoint", str(shipped_low_level())]) == 2
+
+
+def test_eval_high_scores_the_shipped_agent_with_any_executor(tmp_path, capsys, monkeypatch):
+    from sadem.agents.checkpoint import shipped_high_level, shipped_low_level
+
+    if not shipped_high_level().is_file():
+        pytest.skip("no high-level agent ships in this checkout")
+    argv = ["eval", "high", "--objects", "single", "--episodes", "2", "--seed", "7", "--json"]
+    assert main([*argv, "--low-baseline", "scripted"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["low_level"] == "scripted" and result["episodes"] == 2
+    assert result["checkpoint"] == str(shipped_high_level())
+    assert 0.0 <= result["map_success"] <= 1.0 and 0.0 <= result["executed_success"] <= 1.0
+    assert sum(sum(t.values()) for t in result["type_by_stiffness"].values()) == 2
+    # A high-level agent is no executor, a low-level one no decider.
+    assert main([*argv, "--low-checkpoint", str(shipped_high_level())]) == 2
+    assert "not a low-level one" in capsys.readouterr().err
+    assert main([*argv, "--checkpoint", str(shipped_low_level())]) == 2
+    monkeypatch.setattr("sadem.agents.checkpoint.SHIPPED_CHECKPOINTS", tmp_path)
+    assert main(argv) == 2
+    assert "no high-level agent is shipped" in capsys.readouterr().err

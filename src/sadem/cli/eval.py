@@ -75,11 +75,18 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="high-level model .zip or run directory (default: the shipped agent)",
     )
-    high.add_argument(
+    executor = high.add_mutually_exclusive_group()
+    executor.add_argument(
         "--low-checkpoint",
         type=Path,
         default=None,
         help="low-level model (default: the one shipped for --objects)",
+    )
+    executor.add_argument(
+        "--low-baseline",
+        choices=("random", "scripted"),
+        default=None,
+        help="execute the decisions with a reference policy instead of a low-level agent",
     )
     high.add_argument("--objects", default=None, help="object set (default: the trained one)")
     high.add_argument("--stiffness", default="mixed", help="rigid | soft | mixed")
@@ -258,6 +265,7 @@ def _eval_high(args: argparse.Namespace) -> int:
     from sadem.core.io import atomic_write_text
     from sadem.envs.decide import NormalizedDecisions
     from sadem.pipeline.episode import run_pipeline_episode, summarize
+    from sadem.policies import Policy, reference_policy
     from sadem.policies.checkpoint import CheckpointPolicy
 
     if args.checkpoint is None and not shipped_high_level().is_file():
@@ -266,9 +274,17 @@ def _eval_high(args: argparse.Namespace) -> int:
     require_level(high, "high")
     objects = args.objects or high.meta.trained_on.get("objects", "train")
     layout = args.layout or high.meta.trained_on.get("layout", "fixed")
-    low_path = args.low_checkpoint or shipped_low_level(objects)
-    low = load_low_level(low_path)
-    require_level(low, "low")
+    n_object, n_env = 128, 128
+    if args.low_baseline is None:
+        low = load_low_level(args.low_checkpoint or shipped_low_level(objects))
+        require_level(low, "low")
+        low_spaces = low.model.observation_space.spaces
+        n_object = low_spaces["object_points"].shape[0]
+        n_env = low_spaces["env_points"].shape[0]
+        low_policy: Policy = CheckpointPolicy(low.model)
+        low_source = str(low.path)
+    else:
+        low_policy, low_source = reference_policy(args.low_baseline, args.seed), args.low_baseline
     spaces = high.model.observation_space.spaces
     decide = NormalizedDecisions(
         gym.make(
@@ -280,15 +296,14 @@ def _eval_high(args: argparse.Namespace) -> int:
             n_grasp_points=spaces["grasp_points"].shape[0],
         )
     )
-    low_spaces = low.model.observation_space.spaces
     manipulate = gym.make(
         "sadem/Manipulate-v0",
         objects=objects,
         layout=layout,
-        n_object_points=low_spaces["object_points"].shape[0],
-        n_env_points=low_spaces["env_points"].shape[0],
+        n_object_points=n_object,
+        n_env_points=n_env,
     ).unwrapped
-    high_policy, low_policy = CheckpointPolicy(high.model), CheckpointPolicy(low.model)
+    high_policy = CheckpointPolicy(high.model)
     episodes = tqdm(range(args.episodes), desc="eval high", disable=args.json, leave=False)
     try:
         results = [
@@ -301,7 +316,7 @@ def _eval_high(args: argparse.Namespace) -> int:
     summary = {
         **summarize(results),
         "checkpoint": str(high.path),
-        "low_checkpoint": str(low.path),
+        "low_level": low_source,
         "objects": objects,
         "stiffness": args.stiffness,
         "layout": layout,
