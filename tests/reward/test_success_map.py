@@ -1,6 +1,7 @@
 """Success-rate maps: grid, file round trip, resumable build, periodic interpolation, plot."""
 
 import functools
+import json
 import math
 from pathlib import Path
 
@@ -10,6 +11,7 @@ import pytest
 from sadem.cli import main
 from sadem.reward.success_map import (
     PAPER_GRID,
+    Decisions,
     Grid,
     SuccessFunction,
     SuccessMap,
@@ -322,6 +324,35 @@ def test_cli_build_and_plot(tmp_path, capsys):
     assert path.with_suffix(".png").is_file()
     assert main(["success-map", "plot", str(tmp_path / "none.npz")]) == 2
     assert "no success map" in capsys.readouterr().err
+
+    # Fig. 8 (c, g): the decisions of the map's object and strategy, drawn on it.
+    def record(obj, kind, x, success):
+        return {
+            "object": obj,
+            "action_type": kind,
+            "planned_pos": [x, 0.05, 0.03],
+            "planned_yaw": 1.0,
+            "success": success,
+        }
+
+    records = [record("box", "poke", 0.1, True), record("box", "poke", -0.1, False)]
+    records += [record("box", "flip", 0.0, True), record("cereal_box", "poke", 0.0, True)]
+    decided = tmp_path / "decided.json"
+    decided.write_text(json.dumps({"records": records}))
+    argv = ["success-map", "plot", str(path), "--decisions", str(decided), "--out"]
+    capsys.readouterr()
+    assert main([*argv, str(tmp_path / "decided.png")]) == 0
+    assert "2 decisions of poke on box" in capsys.readouterr().out
+    plain = path.with_suffix(".png").read_bytes()
+    assert (tmp_path / "decided.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "decided.png").read_bytes() != plain
+    decided.write_text(json.dumps({"episodes": 3}))
+    assert main([*argv, str(tmp_path / "bad.png")]) == 2
+    assert "is not the output of sadem eval high --out" in capsys.readouterr().err
+    assert not (tmp_path / "bad.png").exists()
+    nan = Decisions(np.array([[np.nan, 0.0]]), np.zeros(1), np.ones(1, bool))
+    with pytest.raises(ValueError, match="non-finite"):
+        plot(SuccessMap.load(path), 0.0, tmp_path / "nan.png", decisions=nan)
 
 
 def test_cli_build_rejects_unknown_policy(tmp_path, capsys):

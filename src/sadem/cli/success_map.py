@@ -67,8 +67,35 @@ def _plot(args: argparse.Namespace) -> int:
     smap = SuccessMap.load(args.map)
     out = Path(args.out) if args.out else Path(args.map).with_suffix(".png")
     theta = PAPER_THETA_SLICE if args.theta is None else math.radians(args.theta)
-    print(plot(smap, theta, out))
+    decisions = None
+    if args.decisions is not None:
+        decisions = _decisions(Path(args.decisions), smap.meta.object_name, smap.meta.strategy)
+        print(f"{len(decisions.xy)} decisions of {smap.meta.strategy} on {smap.meta.object_name}")
+    print(plot(smap, theta, out, decisions=decisions))
     return 0
+
+
+def _decisions(path: Path, object_name: str, strategy: str):
+    """The decisions of ``sadem eval high --out FILE`` on ``object_name`` with ``strategy``."""
+    import json
+
+    import numpy as np
+
+    from sadem.reward.success_map import Decisions
+
+    try:
+        records = json.loads(path.read_text())["records"]
+        chosen = [r for r in records if r["object"] == object_name and r["action_type"] == strategy]
+        xy = np.array([r["planned_pos"][:2] for r in chosen], dtype=float).reshape(-1, 2)
+        yaw = np.array([r["planned_yaw"] for r in chosen], dtype=float)
+        success = np.array([r["success"] for r in chosen], dtype=bool)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"decisions file {path} does not exist") from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
+        raise ValueError(
+            f"{path} is not the output of sadem eval high --out ({type(err).__name__}: {err})"
+        ) from None
+    return Decisions(xy, yaw, success)
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -111,7 +138,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--no-progress", action="store_true", help="no progress bar")
     build.set_defaults(func=_build)
 
-    plot_parser = sub.add_parser("plot", help="draw Fig. 8 (a, b) for one map file")
+    plot_parser = sub.add_parser(
+        "plot", help="draw Fig. 8 (a, b) for one map file, and (c, g) with --decisions"
+    )
     plot_parser.add_argument("map", help="a map file written by 'success-map build'")
     plot_parser.add_argument(
         "--theta",
@@ -120,4 +149,11 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="theta_z of the slice, degrees (default: the paper's 166.9)",
     )
     plot_parser.add_argument("--out", help="PNG path (default: the map's path with .png)")
+    plot_parser.add_argument(
+        "--decisions",
+        default=None,
+        metavar="FILE",
+        help="draw the decisions of this 'sadem eval high --out FILE' on the map (those of "
+        "the map's object and strategy; Fig. 8 (c, g))",
+    )
     plot_parser.set_defaults(func=_plot)

@@ -34,6 +34,8 @@ class PipelineResult:
     action_type: str
     planned_pos: list[float]
     planned_quat: list[float]
+    planned_yaw: float
+    """theta_z of the decided pose (rad, [0, 2 pi)): the success map's third axis."""
     map_success: float
     """S of Eq. 5 at the decided pose and type (what the high level was trained on)."""
     success: bool
@@ -104,6 +106,7 @@ def run_pipeline_episode(
         action_type=decision["action_type"],
         planned_pos=target.pos.round(4).tolist(),
         planned_quat=target.quat.round(4).tolist(),
+        planned_yaw=round(float(decision["planned_yaw"]), 4),
         map_success=float(decision["S"]),
         success=bool(info["is_success"]),
         final_distance=float(info["distance"]),

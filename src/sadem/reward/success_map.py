@@ -32,7 +32,7 @@ from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, fields
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,6 +43,7 @@ from sadem.core.io import atomic_path, open_npz
 from sadem.core.types import ACTION_TYPES
 
 __all__ = [
+    "Decisions",
     "FORMAT",
     "PAPER_GRID",
     "SHIPPED_MAPS",
@@ -508,8 +509,13 @@ def plot(
     *,
     resolution: int = 161,
     method: str = "linear",
+    decisions: Decisions | None = None,
 ) -> Path:
     """Draw Fig. 8 (a, b) to a PNG: the sampled rates and a theta_z slice of S.
+
+    With ``decisions`` (Fig. 8 (c, g)): the decided poses drawn on both panels, at their
+    (x, y, theta_z) on (a) and their (x, y) on (b), circles where the low level then
+    succeeded and crosses where it did not.
 
     (a) a 3D scatter of the measured cells at ``(x, y, theta_z)`` coloured by success
     rate; (b) the interpolated ``S(x, y, theta_slice)`` over the grid's x-y extent
@@ -523,6 +529,8 @@ def plot(
 
     if resolution < 2:
         raise ValueError(f"resolution must be >= 2, got {resolution}")
+    if decisions is not None:
+        decisions.check()
     theta_slice = float(theta_slice)
     if not math.isfinite(theta_slice):
         raise ValueError(f"theta_slice must be finite, got {theta_slice!r}")
@@ -590,11 +598,49 @@ def plot(
         ax_b.set_title("(b) interpolated slice unavailable")
     ax_b.set_xlabel("x [m]")
     ax_b.set_ylabel("y [m]")
+    if decisions is not None and len(decisions.xy):
+        _draw_decisions(ax_a, ax_b, decisions)
 
     out = Path(path)
     with atomic_path(out) as tmp:
         figure.savefig(tmp, format="png", dpi=120)
     return out
+
+
+class Decisions(NamedTuple):
+    """Decided target poses to draw on a map: ``xy (N, 2)`` metres, ``yaw (N,)`` rad,
+    ``success (N,)`` whether the low level then reached them."""
+
+    xy: np.ndarray
+    yaw: np.ndarray
+    success: np.ndarray
+
+    def check(self) -> None:
+        n = len(self.xy)
+        if np.shape(self.xy) != (n, 2) or np.shape(self.yaw) != (n,) or len(self.success) != n:
+            raise ValueError(
+                f"decisions need xy (N, 2), yaw (N,), success (N,), got {np.shape(self.xy)}, "
+                f"{np.shape(self.yaw)}, {np.shape(self.success)}"
+            )
+        if not (np.isfinite(self.xy).all() and np.isfinite(self.yaw).all()):
+            raise ValueError("decisions hold a non-finite position or yaw")
+
+
+def _draw_decisions(ax_a: Any, ax_b: Any, decisions: Decisions) -> None:
+    done = np.asarray(decisions.success, dtype=bool)
+    degrees = np.degrees(np.mod(decisions.yaw, 2.0 * math.pi))
+    for mask, marker, label in ((done, "o", "decided, reached"), (~done, "x", "decided, missed")):
+        if not mask.any():
+            continue
+        style = {"marker": marker, "s": 22, "label": f"{label} ({int(mask.sum())})"}
+        if marker == "o":
+            style |= {"facecolors": "none", "edgecolors": "red"}
+        else:
+            style |= {"c": "red"}
+        x, y = decisions.xy[mask, 0], decisions.xy[mask, 1]
+        ax_a.scatter(x, y, degrees[mask], depthshade=False, **style)
+        ax_b.scatter(x, y, **style)
+    ax_b.legend(loc="upper right", fontsize="small")
 
 
 # --------------------------------------------------------------------------- synthetic trials
