@@ -326,9 +326,10 @@ def test_cli_build_and_plot(tmp_path, capsys):
     assert "no success map" in capsys.readouterr().err
 
     # Fig. 8 (c, g): the decisions of the map's object and strategy, drawn on it.
-    def record(obj, kind, x, success):
+    def record(obj, kind, x, success, stiffness="soft"):
         return {
             "object": obj,
+            "stiffness": stiffness,
             "action_type": kind,
             "planned_pos": [x, 0.05, 0.03],
             "planned_yaw": 1.0,
@@ -337,12 +338,13 @@ def test_cli_build_and_plot(tmp_path, capsys):
 
     records = [record("box", "poke", 0.1, True), record("box", "poke", -0.1, False)]
     records += [record("box", "flip", 0.0, True), record("cereal_box", "poke", 0.0, True)]
+    records += [record("box", "poke", 0.0, True, stiffness="rigid")]  # the map is k_s 500
     decided = tmp_path / "decided.json"
     decided.write_text(json.dumps({"records": records}))
     argv = ["success-map", "plot", str(path), "--decisions", str(decided), "--out"]
     capsys.readouterr()
     assert main([*argv, str(tmp_path / "decided.png")]) == 0
-    assert "2 decisions of poke on box" in capsys.readouterr().out
+    assert "2 decisions of poke on soft box" in capsys.readouterr().out
     plain = path.with_suffix(".png").read_bytes()
     assert (tmp_path / "decided.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "decided.png").read_bytes() != plain

@@ -69,14 +69,17 @@ def _plot(args: argparse.Namespace) -> int:
     theta = PAPER_THETA_SLICE if args.theta is None else math.radians(args.theta)
     decisions = None
     if args.decisions is not None:
-        decisions = _decisions(Path(args.decisions), smap.meta.object_name, smap.meta.strategy)
-        print(f"{len(decisions.xy)} decisions of {smap.meta.strategy} on {smap.meta.object_name}")
+        meta = smap.meta
+        kind = "rigid" if math.isinf(meta.k_s) else "soft"
+        decisions = _decisions(Path(args.decisions), meta.object_name, meta.strategy, kind)
+        print(f"{len(decisions.xy)} decisions of {meta.strategy} on {kind} {meta.object_name}")
     print(plot(smap, theta, out, decisions=decisions))
     return 0
 
 
-def _decisions(path: Path, object_name: str, strategy: str):
-    """The decisions of ``sadem eval high --out FILE`` on ``object_name`` with ``strategy``."""
+def _decisions(path: Path, object_name: str, strategy: str, kind: str):
+    """The decisions of ``sadem eval high --out FILE`` on ``object_name`` of stiffness
+    ``kind`` (rigid | soft) with ``strategy``."""
     import json
 
     import numpy as np
@@ -85,7 +88,8 @@ def _decisions(path: Path, object_name: str, strategy: str):
 
     try:
         records = json.loads(path.read_text())["records"]
-        chosen = [r for r in records if r["object"] == object_name and r["action_type"] == strategy]
+        wanted = (object_name, strategy, kind)
+        chosen = [r for r in records if (r["object"], r["action_type"], r["stiffness"]) == wanted]
         xy = np.array([r["planned_pos"][:2] for r in chosen], dtype=float).reshape(-1, 2)
         yaw = np.array([r["planned_yaw"] for r in chosen], dtype=float)
         success = np.array([r["success"] for r in chosen], dtype=bool)
@@ -154,6 +158,6 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         metavar="FILE",
         help="draw the decisions of this 'sadem eval high --out FILE' on the map (those of "
-        "the map's object and strategy; Fig. 8 (c, g))",
+        "the map's object, strategy and stiffness, rigid or soft; Fig. 8 (c, g))",
     )
     plot_parser.set_defaults(func=_plot)
