@@ -120,3 +120,16 @@ def test_each_method_finds_its_checkpoint(tmp_path, monkeypatch):
     (tmp_path / "high.zip").unlink()
     with pytest.raises(ValueError, match="needs a high-level checkpoint .*none is shipped"):
         Checkpoints().high_level()
+
+
+def test_the_report_puts_the_papers_figures_beside_ours(tmp_path):
+    grid = tmp_path / "grid"
+    grid.mkdir()
+    episode = {"stiffness": "soft", "action_type": "poke", "out_of_bounds": False, "upright": False}
+    rows = [{**episode, "success": i < 1} for i in range(4)]
+    (grid / "unseen__soft__hacman.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (grid / "single__soft__hacman.jsonl").write_text(json.dumps(rows[0]) + "\n")
+    text = write_report([grid], tmp_path / "report.md").read_text()
+    assert "## Beside the paper" in text
+    assert "| unseen | soft | hacman | 4 | 0.25 | 0.02 |" in text
+    assert "| single | soft | hacman | 1 |" not in text.split("## Beside the paper")[1]

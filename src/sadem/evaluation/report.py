@@ -17,6 +17,13 @@ import numpy as np
 from sadem.core.io import atomic_path, atomic_write_text
 from sadem.evaluation.grid import DATASETS, METHODS, STIFFNESS, Cell, read_cell
 
+PAPER = {
+    ("unseen", "sadem"): {"rigid": 0.80, "soft": 0.62, "overall": 0.71},
+    ("unseen", "hacman"): {"rigid": 0.82, "soft": 0.02},
+}
+"""The paper's figures (Sec. V-A, the unseen set, its Fig. 7(e) quoted in the text):
+SA-DEM 71 % overall, about 80 % rigid and 62 % soft; HACman about 82 % and 2 %."""
+
 
 def wilson(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
     """The 95 % Wilson score interval of a rate of ``successes`` out of ``n``."""
@@ -89,6 +96,7 @@ def write_report(directories: list[str | Path], out: str | Path) -> Path:
                 else "target not reached"
             )
             failures[cell.method][mode] += 1
+    lines += _beside_the_paper(cells)
     lines += [
         "",
         f"![success rates]({out.with_suffix('.png').name})",
@@ -115,6 +123,36 @@ def write_report(directories: list[str | Path], out: str | Path) -> Path:
     _bars(cells, out.with_suffix(".png"))
     atomic_write_text(out, "\n".join(lines) + "\n")
     return out
+
+
+def _beside_the_paper(cells: dict[Cell, list[dict[str, Any]]]) -> list[str]:
+    """A table of the cells that the paper reports a figure for: ours beside theirs."""
+    rows = []
+    for (dataset, method), paper in PAPER.items():
+        for kind in ("rigid", "soft", "overall"):
+            if kind not in paper:
+                continue
+            stiffness = "mixed" if kind == "overall" else kind
+            found = cells.get(Cell(dataset, stiffness, method))
+            if not found:
+                continue
+            rate = sum(bool(r["success"]) for r in found) / len(found)
+            rows.append(
+                f"| {dataset} | {stiffness} | {method} | {len(found)} | {rate:.2f} | "
+                f"{paper[kind]:.2f} |"
+            )
+    if not rows:
+        return []
+    return [
+        "",
+        "## Beside the paper",
+        "",
+        "The paper gives figures for the unseen set only (Sec. V-A).",
+        "",
+        "| dataset | stiffness | method | episodes | ours | paper |",
+        "|---|---|---|---|---|---|",
+        *rows,
+    ]
 
 
 def _bars(cells: dict[Cell, list[dict[str, Any]]], path: Path) -> None:
