@@ -33,7 +33,7 @@ def main() -> None:
         ckpt = args.run_dir / "checkpoints" / f"model_{args.steps}.zip"
     checkpoint = load_low_level(ckpt)
     out = save_checkpoint(
-        checkpoint.model, PACKAGE_CHECKPOINTS / f"{args.name}.zip", run.preset, run.scene()
+        checkpoint.model, PACKAGE_CHECKPOINTS / f"{args.name}.zip", run.preset, run.trained_on()
     )
     steps = checkpoint.model.num_timesteps
     print(f"{ckpt} ({steps} env steps) -> {out} ({out.stat().st_size / 1e6:.2f} MB)")

@@ -143,3 +143,15 @@ def test_eval_high_scores_the_shipped_agent_with_any_executor(tmp_path, capsys, 
     monkeypatch.setattr("sadem.agents.checkpoint.SHIPPED_CHECKPOINTS", tmp_path)
     assert main(argv) == 2
     assert "no high-level agent is shipped" in capsys.readouterr().err
+
+
+def test_eval_low_scores_a_successive_adhesive_agent_without_returns(capsys):
+    from sadem.agents.checkpoint import shipped, shipped_low_level
+
+    adhesive = shipped("successive_adhesive")
+    if adhesive is None:
+        pytest.skip("no successive-adhesive agent ships in this checkout")
+    argv = ["eval", "low", "--objects", "single", "--episodes", "1", "--json", "--checkpoint"]
+    for path, expected in ((adhesive, True), (shipped_low_level(), False)):
+        assert main([*argv, str(path)]) == 0
+        assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["adhesive"] is expected

@@ -182,7 +182,9 @@ def _eval_low(args: argparse.Namespace) -> int:
         source = str(path)
     defaults = RunConfig().scene()
     scene = {k: getattr(args, k) or trained_on.get(k) or defaults[k] for k in SCENE_FLAGS}
-    run = RunConfig(preset=agent.name, env=args.env or MANIPULATE, **scene)
+    # A successive-adhesive agent is scored as it was trained: without returns.
+    adhesive = trained_on.get("adhesive") == "true"
+    run = RunConfig(preset=agent.name, env=args.env or MANIPULATE, adhesive=adhesive, **scene)
     env = env_factory(run, agent)()
     if policy is None:
         from sadem.policies.lookahead import LookaheadPolicy
@@ -205,7 +207,7 @@ def _eval_low(args: argparse.Namespace) -> int:
         if twin is not None:
             twin.close()
         env.close()
-    result.update(policy=source, **scene, seed=args.seed, clouds=args.clouds)
+    result.update(policy=source, **scene, adhesive=adhesive, seed=args.seed, clouds=args.clouds)
     if twin is not None:
         result.update(_tracking(twin))
     if args.out is not None:

@@ -25,7 +25,7 @@ def write_checkpoint(model: Any, run_dir: Path, run: RunConfig) -> Path:
     """Save model, replay buffer and the ``latest.json`` pointer; returns the model path."""
     steps = int(model.num_timesteps)
     ckpt = save_checkpoint(
-        model, run_dir / "checkpoints" / f"model_{steps}.zip", run.preset, run.scene()
+        model, run_dir / "checkpoints" / f"model_{steps}.zip", run.preset, run.trained_on()
     )
     with atomic_path(run_dir / REPLAY_BUFFER) as tmp:
         model.save_replay_buffer(tmp)

@@ -95,6 +95,11 @@ class RunConfig:
             "layout": self.layout,
         }
 
+    def trained_on(self) -> dict[str, str]:
+        """What a checkpoint records of the run: its scene settings, and ``adhesive:
+        "true"`` for a successive-adhesive run (scored without returns, as trained)."""
+        return {**self.scene(), **({"adhesive": "true"} if self.adhesive else {})}
+
 
 def _synthetic(run: RunConfig, agent: AgentConfig) -> gym.Env:
     from sadem.envs.synthetic import PerPointPushEnv
