@@ -1,5 +1,7 @@
 """Demonstrations: recorded, resumed, loaded into a buffer, mixed into batches, cloned."""
 
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -16,6 +18,9 @@ from sadem.training.demonstrations import (
 from sadem.training.loop import demonstration_buffer
 
 CONFIG = DemonstrationConfig(n_object_points=32, n_env_points=32, episodes=3, keep="all")
+LOOKAHEAD = DemonstrationConfig(
+    n_object_points=32, n_env_points=32, episodes=2, keep="all", policy="lookahead", search_steps=1
+)
 
 
 @pytest.fixture(scope="module")
@@ -129,15 +134,7 @@ def test_demonstrations_of_other_cloud_sizes_are_refused(demos):
 
 def test_a_lookahead_build_records_its_demonstrator_and_refuses_another(tmp_path):
     path = tmp_path / "lookahead.npz"
-    config = DemonstrationConfig(
-        n_object_points=32,
-        n_env_points=32,
-        episodes=2,
-        keep="all",
-        policy="lookahead",
-        candidates=2,
-        search_steps=1,
-    )
+    config = replace(LOOKAHEAD, candidates=2)
     demos = build_demonstrations(path, config, progress=False)
     assert demos.episodes_played == 2 and Demonstrations.load(path).config == config
     scripted = DemonstrationConfig(**{**vars(config), "policy": "scripted"})
@@ -149,16 +146,7 @@ def test_a_lookahead_build_records_its_demonstrator_and_refuses_another(tmp_path
 
 def test_search_transitions_are_the_one_step_outcomes_at_each_searched_state(tmp_path):
     path = tmp_path / "search.npz"
-    config = DemonstrationConfig(
-        n_object_points=32,
-        n_env_points=32,
-        episodes=2,
-        keep="all",
-        policy="lookahead",
-        candidates=3,
-        search_steps=1,
-        keep_search=True,
-    )
+    config = replace(LOOKAHEAD, candidates=3, keep_search=True)
     build_demonstrations(path, config, progress=False)
     demos = Demonstrations.load(path)
     shown, search = demos.demonstrated, demos.search
@@ -190,16 +178,7 @@ def test_search_data_starts_the_replay_buffer_and_is_refused_without_it(tmp_path
     from sadem.training.run import RunConfig
 
     path = tmp_path / "search.npz"
-    config = DemonstrationConfig(
-        n_object_points=32,
-        n_env_points=32,
-        episodes=1,
-        keep="all",
-        policy="lookahead",
-        candidates=3,
-        search_steps=1,
-        keep_search=True,
-    )
+    config = replace(LOOKAHEAD, episodes=1, candidates=3, keep_search=True)
     n_search = len(build_demonstrations(path, config, progress=False).search)
     agent = get_preset("cpu", learning_starts=100, n_object_points=32, n_env_points=32)
     run = RunConfig(
