@@ -3,25 +3,37 @@
 # seed, recipe flags and budget (the paper: 500 000 steps on the single object), each
 # resumable by rerunning the same line:
 #
-#   bash scripts/train_baselines.sh sadem|regress-contact|successive-adhesive|hacman [SET] [RUNS_DIR]
+#   bash scripts/train_baselines.sh sadem|regress-contact|successive-adhesive|hacman [SET] [RUNS_DIR] [DEMOS]
 #   sadem plot curves RUNS_DIR/base_single_* --out curves_baselines.png --level scripted=0.55
 #
-# sadem: the per-point agent (preset cpu-object); regress-contact: plain TD3 regressing a
-# contact and a push (preset regress-cpu); successive-adhesive: SA-DEM's agent trained
-# without returning between steps (Manipulate-v0 adhesive=True, --adhesive); hacman: its
-# observation and normalisation (preset hacman-cpu), trained on poke targets only.
+# sadem: the per-point agent (preset cpu-object); regress-contact: TD3 regressing a contact
+# relative to the object and a push, in the same object-centric frame (preset
+# regress-object); successive-adhesive: SA-DEM's agent trained without returning between
+# steps (Manipulate-v0 adhesive=True, --adhesive); hacman: its observation and
+# normalisation (preset hacman-cpu), trained on poke targets only.
+#
+# DEMOS: a demonstration file (sadem demos build) for SA-DEM's recipe, the same for every
+# method: half of every batch from it and a behaviour-cloning term of weight 0.1 (HACman
+# keeps the poke episodes; regress-contact sees each demonstrated point as the contact
+# naming it; successive-adhesive needs a file built with --adhesive). The run directory
+# then ends in _demos.
 set -euo pipefail
-method="${1:?usage: train_baselines.sh sadem|regress-contact|successive-adhesive|hacman [SET] [RUNS_DIR]}"
+method="${1:?usage: train_baselines.sh sadem|regress-contact|successive-adhesive|hacman [SET] [RUNS_DIR] [DEMOS]}"
 set_name="${2:-single}"
 runs="${3:-runs}"
+demos="${4:-}"
 case "$method" in
     sadem) flags=(--preset cpu-object --action-type mixed) ;;
-    regress-contact) flags=(--preset regress-cpu --action-type mixed) ;;
+    regress-contact) flags=(--preset regress-object --action-type mixed) ;;
     successive-adhesive) flags=(--preset cpu-object --action-type mixed --adhesive) ;;
     hacman) flags=(--preset hacman-cpu --action-type poke) ;;
     *) echo "unknown method '$method'" >&2; exit 2 ;;
 esac
 run_dir="$runs/base_${set_name}_${method//-/_}"
+if [ -n "$demos" ]; then
+    run_dir="${run_dir}_demos"
+    flags+=(--demos "$demos" --demo-ratio 0.5 --bc-weight 0.1)
+fi
 common=(--objects "$set_name" --stiffness mixed --layout fixed --seed 0 --n-envs 1
     --checkpoint-every 5000 --eval-every 10000 --eval-episodes 50 --total-steps 500000)
 if [ -f "$run_dir/latest.json" ]; then

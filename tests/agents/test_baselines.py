@@ -17,7 +17,11 @@ from sadem.policies.checkpoint import PointScoringPolicy, checkpoint_policy
 
 @pytest.mark.parametrize(
     ("preset", "action_type", "action_size", "scores"),
-    [("regress-cpu", "mixed", 6, False), ("hacman-cpu", "poke", 4, True)],
+    [
+        ("regress-cpu", "mixed", 6, False),
+        ("regress-object", "mixed", 6, False),
+        ("hacman-cpu", "poke", 4, True),
+    ],
 )
 def test_a_baseline_trains_resumes_and_evaluates(
     tmp_path, capsys, preset, action_type, action_size, scores

@@ -10,12 +10,14 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import sadem  # noqa: F401  (registers the envs)
 from sadem.agents.config import get_preset, make_model
+from sadem.cli import main
 from sadem.training.demonstrations import (
     DemonstrationConfig,
     Demonstrations,
     build_demonstrations,
 )
-from sadem.training.loop import demonstration_buffer
+from sadem.training.loop import demonstration_buffer, train
+from sadem.training.run import RunConfig
 
 CONFIG = DemonstrationConfig(n_object_points=32, n_env_points=32, episodes=3, keep="all")
 LOOKAHEAD = DemonstrationConfig(
@@ -64,7 +66,7 @@ def model_with(demos, **agent):
         lambda: gym.make("sadem/Manipulate-v0", n_object_points=32, n_env_points=32), seed=0
     )
     model = make_model(get_preset("cpu", buffer_size=500, learning_starts=8, **agent), env, seed=0)
-    model.set_demonstrations(demonstration_buffer(model, demos))
+    model.set_demonstrations(demonstration_buffer(model, demos, RunConfig(), get_preset("cpu")))
     return model
 
 
@@ -129,7 +131,7 @@ def test_demonstrations_of_other_cloud_sizes_are_refused(demos):
     with pytest.raises(
         ValueError, match="'env_labels' of shape \\(32,\\), the agent expects \\(64,\\)"
     ):
-        demonstration_buffer(model, demos)
+        demonstration_buffer(model, demos, RunConfig(), get_preset("cpu"))
 
 
 def test_a_lookahead_build_records_its_demonstrator_and_refuses_another(tmp_path):
@@ -174,9 +176,6 @@ def test_search_transitions_are_the_one_step_outcomes_at_each_searched_state(tmp
 
 
 def test_search_data_starts_the_replay_buffer_and_is_refused_without_it(tmp_path, demos):
-    from sadem.training.loop import train
-    from sadem.training.run import RunConfig
-
     path = tmp_path / "search.npz"
     config = replace(LOOKAHEAD, episodes=1, candidates=3, keep_search=True)
     n_search = len(build_demonstrations(path, config, progress=False).search)
@@ -203,3 +202,95 @@ def test_search_data_starts_the_replay_buffer_and_is_refused_without_it(tmp_path
         )
     with pytest.raises(ValueError, match="search_data needs a demonstration file"):
         RunConfig(search_data=True)
+
+
+@pytest.mark.parametrize("mode", ["contact", "object-contact"])
+def test_a_contact_agent_sees_each_demonstration_as_the_contact_naming_its_point(demos, mode):
+    shown = Demonstrations.load(demos).demonstrated
+    poke = shown.for_agent("poke", "point")
+    assert len(poke) < len(shown) and (poke.obs["action_type"] == 0).all()
+    as_contact = shown.for_agent("mixed", mode)
+    assert as_contact.actions.shape == (len(shown), 6)
+    assert (np.abs(as_contact.actions) <= 1.0).all()
+    env = gym.make("sadem/Manipulate-v0", action_mode=mode).unwrapped
+    for t in range(len(shown)):
+        env._obs_points = shown.obs["object_points"][t].astype(np.float64)
+        index, direction = env._parse_contact(as_contact.actions[t])
+        a = shown.actions[t]
+        assert index == round(a[0])
+        np.testing.assert_allclose(direction, a[1:] / np.linalg.norm(a[1:]), atol=1e-6)
+    env.close()
+
+
+def test_a_regress_contact_run_learns_from_demonstrations_by_cloning_them(demos, tmp_path):
+    agent = get_preset(
+        "regress-object",
+        learning_starts=4,
+        n_object_points=32,
+        n_env_points=32,
+        demo_ratio=0.5,
+        bc_weight=1.0,
+    )
+    run = RunConfig(total_steps=6, checkpoint_every=6, eval_every=0, demos=str(demos))
+    model = train(run, tmp_path / "run", agent=agent, progress=False)
+    batch, n_demo = model._sample(16)
+    assert n_demo == 8 and batch.actions.shape == (16, 6)
+    shown = Demonstrations.load(demos).demonstrated.for_agent("mixed", "object-contact")
+    recorded = {tuple(np.round(a, 5)) for a in shown.actions}
+    assert all(tuple(np.round(a, 5)) in recorded for a in batch.actions[:8].numpy())
+    # Cloning alone (the critic's term off) brings the actor to the demonstrated actions.
+    samples = model.demo_buffer.sample(16)
+
+    def bc() -> torch.Tensor:
+        return torch.nn.functional.mse_loss(model.actor(samples.observations), samples.actions)
+
+    before = bc().item()
+    optimizer = torch.optim.Adam(model.actor.parameters(), lr=1e-2)
+    for _ in range(60):
+        loss = bc()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert bc().item() < 0.5 * before
+    with pytest.raises(ValueError, match="margin_weight 1.0 applies to the per-point agent"):
+        train(run, tmp_path / "margin", agent=replace(agent, margin_weight=1.0), progress=False)
+
+
+def test_demonstrations_serve_only_runs_with_the_same_returns_and_action_type(demos, tmp_path):
+    agent = get_preset("cpu", learning_starts=100, n_object_points=32, n_env_points=32)
+    run = RunConfig(total_steps=2, checkpoint_every=2, eval_every=0, demos=str(demos))
+    with pytest.raises(
+        ValueError, match="recorded with adhesive=False, this run has adhesive=True"
+    ):
+        train(replace(run, adhesive=True), tmp_path / "adhesive", agent=agent, progress=False)
+    assert not (tmp_path / "adhesive").exists()
+    adhesive = tmp_path / "adhesive.npz"
+    argv = [
+        "demos",
+        "build",
+        "--out",
+        str(adhesive),
+        "--adhesive",
+        "--episodes",
+        "1",
+        "--keep",
+        "all",
+    ]
+    assert main([*argv, "--n-object-points", "32", "--n-env-points", "32", "--no-progress"]) == 0
+    assert Demonstrations.load(adhesive).config.adhesive
+    adhesive_run = replace(run, adhesive=True, demos=str(adhesive))
+    assert train(adhesive_run, tmp_path / "adhesive", agent=agent, progress=False).demo_buffer
+    model = train(replace(run, action_type="poke"), tmp_path / "poke", agent=agent, progress=False)
+    n_poke = int((Demonstrations.load(demos).demonstrated.obs["action_type"] == 0).sum())
+    assert model.demo_buffer.size() == n_poke
+    flips_only = tmp_path / "flips.npz"
+    build_demonstrations(
+        flips_only, replace(CONFIG, action_type="flip", episodes=1), progress=False
+    )
+    with pytest.raises(ValueError, match="flips.npz holds no demonstrations of action type 'poke'"):
+        train(
+            replace(run, action_type="poke", demos=str(flips_only)),
+            tmp_path / "none",
+            agent=agent,
+            progress=False,
+        )

@@ -164,6 +164,22 @@ PRESETS: dict[str, AgentConfig] = {
         algorithm="td3",
         action_mode="contact",
     ),
+    # regress-cpu in the object-centric frame of cpu-object (its backbone and radii), the
+    # contact regressed relative to the object (Manipulate-v0's "object-contact").
+    "regress-object": AgentConfig(
+        name="regress-object",
+        backbone=replace(
+            CPU,
+            sa=(replace(CPU.sa[0], radius=0.5), replace(CPU.sa[1], radius=1.5)),
+        ),
+        actor_hidden=(32,),
+        critic_hidden=(32,),
+        n_object_points=128,
+        n_env_points=128,
+        spec=replace(LOW_LEVEL_SPEC, frame=OBJECT_FRAME),
+        algorithm="td3",
+        action_mode="object-contact",
+    ),
     # The cpu preset in the object-centric frame (OBJECT_FRAME): the same networks, radii
     # in its decimetre units (5 cm and 15 cm neighbourhoods), the env cloud cropped to
     # the 64 points nearest the object and three quarters of the centres on the object.
@@ -282,9 +298,8 @@ def make_model(
 
 def algorithm_class(preset: str) -> type:
     """The Stable-Baselines3 class of a preset's models (for loading checkpoints)."""
-    from stable_baselines3 import TD3
-
+    from sadem.agents.regress import ContactTD3
     from sadem.agents.td3 import HybridTD3
 
-    classes = {"hybrid-td3": HybridTD3, "td3": TD3}
+    classes = {"hybrid-td3": HybridTD3, "td3": ContactTD3}
     return classes[get_preset(preset).algorithm]

@@ -53,6 +53,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "online data of sadem train low --search-data)",
     )
     build.add_argument(
+        "--adhesive",
+        action="store_true",
+        help="record in the successive-adhesive env (no return between steps), for "
+        "sadem train low --adhesive",
+    )
+    build.add_argument(
         "--keep", choices=("success", "all"), default="success", help="which episodes to keep"
     )
     build.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -76,6 +82,7 @@ def _build(args: argparse.Namespace) -> int:
         search_steps=args.search_steps,
         keep=args.keep,
         keep_search=args.keep_search,
+        adhesive=args.adhesive,
     )
     demos = build_demonstrations(args.out, config, progress=not args.no_progress)
     print(

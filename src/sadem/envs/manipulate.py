@@ -29,10 +29,14 @@ from sadem.tasks.manipulate import (
 )
 
 N_DISTANCE_POINTS = 256
-ACTION_MODES = ("point", "contact")
+ACTION_MODES = ("point", "contact", "object-contact")
+CONTACT_MODES = ("contact", "object-contact")
 # A contact action's position in [-1, 1]^3 spans the bin: x, y in +-0.3 m, z in [0, 0.3] m.
 CONTACT_SCALE = np.array([0.3, 0.3, 0.15])
 CONTACT_OFFSET = np.array([0.0, 0.0, 1.0])
+# An object-contact action's position in [-1, 1]^3: +-0.15 m around the observed object
+# cloud's centroid on every axis (the largest object's half-diagonal is below 0.15 m).
+OBJECT_CONTACT_SCALE = 0.15
 
 
 class EnvSnapshot(NamedTuple):
@@ -87,7 +91,8 @@ class ManipulateEnv(BinEnv):
     0.15 (a2 + 1))`` m (the bin's floor and the space above it), ``a[3:6]`` the push
     direction. The gripper goes to the observed object point nearest that position, as a
     robot given a contact off the surface would: the primitive needs a surface point and
-    its normal.
+    its normal. ``action_mode="object-contact"``: the same, with the position relative
+    to the observed object cloud's centroid, ``centroid + 0.15 a[0:3]`` m.
 
     ## Reward
     Eq. 7: minus the mean distance (m) between corresponding object points at the
@@ -126,8 +131,9 @@ class ManipulateEnv(BinEnv):
     * ``action_type``: ``poke``, ``flip`` or ``mixed`` (half each).
     * ``layout``: ``fixed`` or ``random``.
     * ``n_object_points``, ``n_env_points``: cloud sizes (256, 256).
-    * ``action_mode``: ``point`` (choose a point of the object cloud) or ``contact``
-      (regress a contact position; the "regress contact motion" baseline).
+    * ``action_mode``: ``point`` (choose a point of the object cloud), ``contact``
+      (regress a contact position in the bin; the "regress contact motion" baseline) or
+      ``object-contact`` (the same, relative to the object).
     * ``adhesive``: the successive-adhesive baseline (no return between steps).
     * ``max_steps``: episode length (10).
     * ``render_mode``: ``None``, ``"rgb_array"`` (frames from the overview camera) or
@@ -205,7 +211,7 @@ class ManipulateEnv(BinEnv):
             high=np.array([n_o - 1, 1.0, 1.0, 1.0], dtype=np.float32),
             dtype=np.float32,
         )
-        if action_mode == "contact":
+        if action_mode in CONTACT_MODES:
             self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
 
         self.on_tick: Callable[[], None] | None = None
@@ -453,7 +459,7 @@ class ManipulateEnv(BinEnv):
             raise ValueError(f"reset options {sorted(drawn)} cannot change a given episode")
 
     def _parse_action(self, action) -> tuple[int, np.ndarray]:
-        if self.action_mode == "contact":
+        if self.action_mode in CONTACT_MODES:
             index, direction = self._parse_contact(action)
         else:
             a = check_action(
@@ -474,9 +480,29 @@ class ManipulateEnv(BinEnv):
                 f"in [-1, 1], got {np.asarray(action).tolist()}"
             )
         a = np.clip(a, -1.0, 1.0)
-        position = CONTACT_SCALE * (a[:3] + CONTACT_OFFSET)
+        position = contact_position(a, self._obs_points, self.action_mode)
         index = int(np.argmin(np.linalg.norm(self._obs_points - position, axis=1)))
         return index, a[3:]
+
+
+def contact_position(action: np.ndarray, object_points: np.ndarray, mode: str) -> np.ndarray:
+    """The world position (m) a contact action's ``action[:3]`` names in ``mode``."""
+    if mode == "object-contact":
+        return object_points.mean(axis=0) + OBJECT_CONTACT_SCALE * action[:3]
+    return CONTACT_SCALE * (action[:3] + CONTACT_OFFSET)
+
+
+def contact_action(
+    object_points: np.ndarray, index: int, direction: np.ndarray, mode: str
+) -> np.ndarray:
+    """The contact action of ``mode`` that names object point ``index`` and a push along
+    ``direction`` (unit): the inverse of :func:`contact_position`, clipped to [-1, 1]."""
+    point = object_points[index]
+    if mode == "object-contact":
+        position = (point - object_points.mean(axis=0)) / OBJECT_CONTACT_SCALE
+    else:
+        position = point / CONTACT_SCALE - CONTACT_OFFSET
+    return np.clip(np.concatenate([position, direction]), -1.0, 1.0).astype(np.float32)
 
 
 def _with_soft_model(scene: SceneConfig | None, soft_model: str) -> SceneConfig:

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +37,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from sadem.core.io import atomic_path, open_npz
+from sadem.core.types import ACTION_TYPES
+from sadem.envs.manipulate import CONTACT_MODES, contact_action
 from sadem.policies.base import Policy
 from sadem.policies.lookahead import LookaheadPolicy, Transition
 from sadem.policies.scripted import ScriptedPolicy
@@ -71,6 +73,8 @@ class DemonstrationConfig:
     """Lookahead only: the steps of an episode at which it searches."""
     keep_search: bool = False
     """Lookahead only: also keep the first step of every rollout of its search."""
+    adhesive: bool = False
+    """Recorded in the successive-adhesive env (no return between steps)."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -116,6 +120,36 @@ class Transitions:
         self.rewards = np.concatenate([self.rewards, [t[2] for t in steps]])
         self.dones = np.concatenate([self.dones, [float(t[4]) for t in steps]])
         self.timeouts = np.concatenate([self.timeouts, [float(t[5]) for t in steps]])
+
+    def select(self, keep: np.ndarray) -> Transitions:
+        """The transitions where the boolean mask ``keep`` is true, in order."""
+        return Transitions(
+            {k: v[keep] for k, v in self.obs.items()},
+            {k: v[keep] for k, v in self.next_obs.items()},
+            self.actions[keep],
+            self.rewards[keep],
+            self.dones[keep],
+            self.timeouts[keep],
+        )
+
+    def for_agent(self, action_type: str, action_mode: str) -> Transitions:
+        """These transitions as an agent trained on ``action_type`` (``poke``, ``flip``
+        or ``mixed``) with Manipulate-v0's ``action_mode`` sees them: only the episodes
+        of its action type, and, for a contact mode, each point action (index,
+        direction) as the contact action that names the same point and direction."""
+        out = self
+        if action_type != "mixed":
+            out = self.select(self.obs["action_type"] == ACTION_TYPES.index(action_type))
+        if action_mode in CONTACT_MODES:
+            points = out.obs["object_points"]
+            actions = [
+                contact_action(
+                    points[t], int(round(a[0])), a[1:] / np.linalg.norm(a[1:]), action_mode
+                )
+                for t, a in enumerate(out.actions)
+            ]
+            out = replace(out, actions=np.array(actions, np.float32).reshape(-1, 6))
+        return out
 
     def arrays(self, prefix: str) -> dict[str, np.ndarray]:
         """The arrays to save, their names starting with ``prefix``."""
@@ -234,6 +268,7 @@ def build_demonstrations(
         layout=config.layout,
         n_object_points=config.n_object_points,
         n_env_points=config.n_env_points,
+        adhesive=config.adhesive,
     )
     pending: list[Transition] = []
     pending_search: list[Transition] = []
@@ -276,8 +311,9 @@ def build_demonstrations(
 
 
 def fill_buffer(buffer: Any, demos: Transitions) -> None:
-    """Add every transition of ``demos`` to a :class:`~sadem.agents.td3.HybridReplayBuffer`
-    (one env), planning its geometry with the buffer's backbone and frame."""
+    """Add every transition of ``demos`` to a replay buffer of one env (a
+    :class:`~sadem.agents.td3.HybridReplayBuffer` plans each one's geometry with its
+    backbone and frame)."""
     if buffer.n_envs != 1:
         raise ValueError(f"transitions fill a buffer of one env, got n_envs={buffer.n_envs}")
     spaces = buffer.observation_space.spaces
@@ -288,6 +324,11 @@ def fill_buffer(buffer: Any, demos: Transitions) -> None:
                 f"demonstrations have {key!r} of shape {shape}, the agent expects {space.shape} "
                 f"(record them with the preset's cloud sizes)"
             )
+    if demos.actions.shape[1:] != buffer.action_space.shape:
+        raise ValueError(
+            f"transitions have actions of shape {demos.actions.shape[1:]}, the agent expects "
+            f"{buffer.action_space.shape}"
+        )
     for t in range(len(demos)):
         obs = {k: v[t : t + 1] for k, v in demos.obs.items()}
         nxt = {k: v[t : t + 1] for k, v in demos.next_obs.items()}

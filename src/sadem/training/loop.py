@@ -17,7 +17,7 @@ from sadem.core.io import atomic_write_text
 from sadem.core.provenance import versions
 from sadem.evaluation.rollout import EpisodeResult
 from sadem.training.callbacks import Checkpoint, PeriodicEval, ProgressBar, StopOnSignal
-from sadem.training.demonstrations import Demonstrations, fill_buffer
+from sadem.training.demonstrations import Demonstrations, Transitions, fill_buffer
 from sadem.training.run import (
     CONFIG,
     DECIDE,
@@ -60,31 +60,57 @@ def load_networks(model: Any, checkpoint: Path, preset: str) -> dict[str, Any]:
     return {"checkpoint": str(checkpoint), "steps": int(source.num_timesteps)}
 
 
-def demonstration_buffer(model: Any, path: Path) -> Any:
-    """A replay buffer of ``model``'s kind holding the demonstrations of ``path``."""
-    from sadem.agents.td3 import HybridReplayBuffer
-
+def _transitions(path: Path, run: RunConfig, agent: AgentConfig, search: bool) -> Transitions:
+    """The demonstrated (or ``search``) transitions of ``path`` as ``run``'s agent sees
+    them (:meth:`~sadem.training.demonstrations.Transitions.for_agent`). A file recorded
+    with or without returns between steps serves only runs of the same kind."""
     demos = Demonstrations.load(path)
-    buffer = HybridReplayBuffer(
-        max(1, len(demos)),
+    if demos.config.adhesive != run.adhesive:
+        raise ValueError(
+            f"{path} was recorded with adhesive={demos.config.adhesive}, this run has "
+            f"adhesive={run.adhesive} (build it with the run's setting: sadem demos build "
+            f"{'--adhesive' if run.adhesive else 'without --adhesive'})"
+        )
+    kept = (demos.search if search else demos.demonstrated).for_agent(
+        run.action_type, agent.action_mode
+    )
+    if not len(kept):
+        what = "search transitions" if search else "demonstrations"
+        raise ValueError(f"{path} holds no {what} of action type {run.action_type!r}")
+    return kept
+
+
+def demonstration_buffer(model: Any, path: Path, run: RunConfig, agent: AgentConfig) -> Any:
+    """A replay buffer of ``model``'s kind holding the demonstrations of ``path``."""
+    demos = _transitions(path, run, agent, search=False)
+    if agent.algorithm == "td3":
+        from stable_baselines3.common.buffers import DictReplayBuffer
+
+        kind, kwargs = DictReplayBuffer, {}
+    else:
+        from sadem.agents.td3 import HybridReplayBuffer
+
+        kind, kwargs = HybridReplayBuffer, model.replay_buffer_kwargs
+    buffer = kind(
+        len(demos),
         model.observation_space,
         model.action_space,
         device=model.device,
         n_envs=1,
-        **model.replay_buffer_kwargs,
+        **kwargs,
     )
-    fill_buffer(buffer, demos.demonstrated)
+    fill_buffer(buffer, demos)
     return buffer
 
 
-def add_search_transitions(model: Any, path: Path) -> int:
+def add_search_transitions(model: Any, path: Path, run: RunConfig, agent: AgentConfig) -> int:
     """Add the search transitions of demonstration file ``path`` to ``model``'s replay
     buffer; returns their number. A file without them raises ValueError naming it."""
-    search = Demonstrations.load(path).search
-    if not len(search):
+    if not len(Demonstrations.load(path).search):
         raise ValueError(
             f"{path} holds no search transitions (build it with --policy lookahead --keep-search)"
         )
+    search = _transitions(path, run, agent, search=True)
     fill_buffer(model.replay_buffer, search)
     return len(search)
 
@@ -170,11 +196,13 @@ def train(
         if init_from is not None:
             config["init_from"] = load_networks(model, init_from, run.preset)
         if run.search_data:
-            config["search_transitions"] = add_search_transitions(model, Path(run.demos))
-        run_dir.mkdir(parents=True, exist_ok=True)
+            config["search_transitions"] = add_search_transitions(
+                model, Path(run.demos), run, agent
+            )
         done = 0
     if run.demos is not None:
-        model.set_demonstrations(demonstration_buffer(model, Path(run.demos)))
+        model.set_demonstrations(demonstration_buffer(model, Path(run.demos), run, agent))
+    run_dir.mkdir(parents=True, exist_ok=True)
     if changes:
         config["changes"] = changes
     atomic_write_text(run_dir / CONFIG, json.dumps(config, indent=2))
