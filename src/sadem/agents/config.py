@@ -107,6 +107,19 @@ class AgentConfig:
         return cls(**fields)
 
 
+# The cpu preset in the object-centric frame (OBJECT_FRAME): the same networks, radii in
+# its decimetre units (5 cm and 15 cm neighbourhoods), the env cloud cropped to the 64
+# points nearest the object and three quarters of the centres on the object.
+CPU_OBJECT = AgentConfig(
+    name="cpu-object",
+    backbone=replace(CPU, sa=(replace(CPU.sa[0], radius=0.5), replace(CPU.sa[1], radius=1.5))),
+    actor_hidden=(32,),
+    critic_hidden=(32,),
+    n_object_points=128,
+    n_env_points=128,
+    spec=replace(LOW_LEVEL_SPEC, frame=OBJECT_FRAME),
+)
+
 PRESETS: dict[str, AgentConfig] = {
     # HACman-sized backbone: for a GPU, or patience.
     "paper": AgentConfig(
@@ -164,36 +177,11 @@ PRESETS: dict[str, AgentConfig] = {
         algorithm="td3",
         action_mode="contact",
     ),
-    # regress-cpu in the object-centric frame of cpu-object (its backbone and radii), the
-    # contact regressed relative to the object (Manipulate-v0's "object-contact").
-    "regress-object": AgentConfig(
-        name="regress-object",
-        backbone=replace(
-            CPU,
-            sa=(replace(CPU.sa[0], radius=0.5), replace(CPU.sa[1], radius=1.5)),
-        ),
-        actor_hidden=(32,),
-        critic_hidden=(32,),
-        n_object_points=128,
-        n_env_points=128,
-        spec=replace(LOW_LEVEL_SPEC, frame=OBJECT_FRAME),
-        algorithm="td3",
-        action_mode="object-contact",
-    ),
-    # The cpu preset in the object-centric frame (OBJECT_FRAME): the same networks, radii
-    # in its decimetre units (5 cm and 15 cm neighbourhoods), the env cloud cropped to
-    # the 64 points nearest the object and three quarters of the centres on the object.
-    "cpu-object": AgentConfig(
-        name="cpu-object",
-        backbone=replace(
-            CPU,
-            sa=(replace(CPU.sa[0], radius=0.5), replace(CPU.sa[1], radius=1.5)),
-        ),
-        actor_hidden=(32,),
-        critic_hidden=(32,),
-        n_object_points=128,
-        n_env_points=128,
-        spec=replace(LOW_LEVEL_SPEC, frame=OBJECT_FRAME),
+    "cpu-object": CPU_OBJECT,
+    # regress-cpu in cpu-object's frame and networks, the contact regressed relative to
+    # the object (Manipulate-v0's "object-contact").
+    "regress-object": replace(
+        CPU_OBJECT, name="regress-object", algorithm="td3", action_mode="object-contact"
     ),
     # cpu-object at twice the width (the MID backbone, two hidden layers of 64).
     "mid-object": AgentConfig(

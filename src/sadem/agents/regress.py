@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import asdict
 from typing import Any
 
-import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import DictReplayBuffer
@@ -35,6 +34,7 @@ from sadem.agents.hybrid import (
     cloud_xyz,
     geometry_parts,
 )
+from sadem.agents.td3 import concat_samples, record_updates
 from sadem.nets.pointnet2 import PointNet2, PointNet2Config, plan_geometry
 
 
@@ -102,12 +102,7 @@ class ContactTD3(TD3):
         if n_demo == 0:
             return online, 0  # type: ignore[return-value]
         demo = self.demo_buffer.sample(n_demo)  # type: ignore[union-attr]
-        merged = [
-            {k: th.cat([d[k], o[k]]) for k in d} if isinstance(d, dict) else th.cat([d, o])
-            for d, o in zip(demo, online, strict=True)
-            if d is not None
-        ]
-        return DictReplayBufferSamples(*merged), n_demo
+        return concat_samples(demo, online), n_demo
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
@@ -144,13 +139,13 @@ class ContactTD3(TD3):
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
                 polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
 
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        if critic_losses:
-            self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
-        if actor_losses:
-            self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
-        if bc_losses:
-            self.logger.record("train/bc_loss", float(np.mean(bc_losses)))
+        record_updates(
+            self.logger,
+            self._n_updates,
+            critic_loss=critic_losses,
+            actor_loss=actor_losses,
+            bc_loss=bc_losses,
+        )
 
 
 def make_regress_model(config: Any, env: Any, **kwargs: Any) -> ContactTD3:

@@ -92,6 +92,28 @@ BOOTSTRAPS = {"softmax": expected_q, "greedy": _greedy_value}
 """The next state's value in Eq. 4's target, by name (``HybridTD3(bootstrap=...)``)."""
 
 
+def concat_samples(first: Any, second: Any) -> Any:
+    """Two replay samples of the same NamedTuple type as one batch, ``first``'s rows
+    first (tensors and dicts of tensors concatenated, ``None`` fields kept)."""
+    fields = [
+        None
+        if a is None
+        else {k: th.cat([a[k], b[k]]) for k in a}
+        if isinstance(a, dict)
+        else th.cat([a, b])
+        for a, b in zip(first, second, strict=True)
+    ]
+    return type(first)(*fields)
+
+
+def record_updates(logger: Any, n_updates: int, **values: list[float]) -> None:
+    """Log the update count and the mean of each non-empty list as ``train/<name>``."""
+    logger.record("train/n_updates", n_updates, exclude="tensorboard")
+    for name, seen in values.items():
+        if seen:
+            logger.record(f"train/{name}", float(np.mean(seen)))
+
+
 class HybridSamples(NamedTuple):
     """A replay batch: observations as tensors ``(B, ...)`` plus their geometry indices."""
 
@@ -580,11 +602,7 @@ class HybridTD3(TD3):
         if n_demo == 0:
             return online, 0
         demo = self.demo_buffer.sample(n_demo)  # type: ignore[union-attr]
-        merged = [
-            {k: th.cat([d[k], o[k]]) for k in d} if isinstance(d, dict) else th.cat([d, o])
-            for d, o in zip(demo, online, strict=True)
-        ]
-        return HybridSamples(*merged), n_demo
+        return concat_samples(demo, online), n_demo
 
     def _setup_model(self) -> None:
         kwargs = self.policy_kwargs
@@ -671,16 +689,15 @@ class HybridTD3(TD3):
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
                 polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
 
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        if critic_losses:
-            self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
-            self.logger.record("train/q_taken", float(np.mean(q_means)))
-        if actor_losses:
-            self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
-        if bc_losses:
-            self.logger.record("train/bc_loss", float(np.mean(bc_losses)))
-        if margin_losses:
-            self.logger.record("train/margin_loss", float(np.mean(margin_losses)))
+        record_updates(
+            self.logger,
+            self._n_updates,
+            critic_loss=critic_losses,
+            q_taken=q_means,
+            actor_loss=actor_losses,
+            bc_loss=bc_losses,
+            margin_loss=margin_losses,
+        )
 
     def critic_loss(
         self, batch: HybridSamples, obs: CloudBatch, next_obs: CloudBatch
