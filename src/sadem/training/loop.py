@@ -71,6 +71,10 @@ def _transitions(path: Path, run: RunConfig, agent: AgentConfig, search: bool) -
             f"adhesive={run.adhesive} (build it with the run's setting: sadem demos build "
             f"{'--adhesive' if run.adhesive else 'without --adhesive'})"
         )
+    if search and not len(demos.search):
+        raise ValueError(
+            f"{path} holds no search transitions (build it with --policy lookahead --keep-search)"
+        )
     kept = (demos.search if search else demos.demonstrated).for_agent(
         run.action_type, agent.action_mode
     )
@@ -106,10 +110,6 @@ def demonstration_buffer(model: Any, path: Path, run: RunConfig, agent: AgentCon
 def add_search_transitions(model: Any, path: Path, run: RunConfig, agent: AgentConfig) -> int:
     """Add the search transitions of demonstration file ``path`` to ``model``'s replay
     buffer; returns their number. A file without them raises ValueError naming it."""
-    if not len(Demonstrations.load(path).search):
-        raise ValueError(
-            f"{path} holds no search transitions (build it with --policy lookahead --keep-search)"
-        )
     search = _transitions(path, run, agent, search=True)
     fill_buffer(model.replay_buffer, search)
     return len(search)
