@@ -22,7 +22,6 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.td3 import TD3
 from torch.nn import functional as F
@@ -34,7 +33,7 @@ from sadem.agents.hybrid import (
     cloud_xyz,
     geometry_parts,
 )
-from sadem.agents.td3 import concat_samples, record_updates
+from sadem.agents.td3 import DemonstrationBatches, record_updates
 from sadem.nets.pointnet2 import PointNet2, PointNet2Config, plan_geometry
 
 
@@ -58,7 +57,7 @@ class CloudEncoder(BaseFeaturesExtractor):
         return th.cat([features, batch.cond], dim=-1)
 
 
-class ContactTD3(TD3):
+class ContactTD3(DemonstrationBatches, TD3):
     """SB3's TD3 (the same update, target smoothing and delayed actor), plus
     demonstrations: while :meth:`set_demonstrations` holds a buffer, ``demo_ratio`` of
     every batch comes from it, and the actor's loss adds ``bc_weight`` times the mean
@@ -81,28 +80,6 @@ class ContactTD3(TD3):
         self.bc_weight = bc_weight
         self.demo_buffer: DictReplayBuffer | None = None
         super().__init__(*args, **kwargs)
-
-    def _excluded_save_params(self) -> list[str]:
-        # Demonstrations live in their own file; a resumed run loads them again.
-        return [*super()._excluded_save_params(), "demo_buffer"]
-
-    def set_demonstrations(self, buffer: DictReplayBuffer) -> None:
-        """Draw ``demo_ratio`` of every batch from ``buffer`` (filled, one env)."""
-        if buffer.size() == 0:
-            raise ValueError("the demonstration buffer is empty")
-        self.demo_buffer = buffer
-
-    def _sample(self, batch_size: int) -> tuple[DictReplayBufferSamples, int]:
-        """A batch of demonstration and online samples (the demonstrations first) and
-        the demonstrations' count."""
-        n_demo = 0
-        if self.demo_buffer is not None and self.demo_ratio > 0.0:
-            n_demo = round(batch_size * self.demo_ratio)
-        online = self.replay_buffer.sample(batch_size - n_demo)  # type: ignore[union-attr]
-        if n_demo == 0:
-            return online, 0  # type: ignore[return-value]
-        demo = self.demo_buffer.sample(n_demo)  # type: ignore[union-attr]
-        return concat_samples(demo, online), n_demo
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)

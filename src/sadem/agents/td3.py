@@ -464,7 +464,38 @@ class HybridPolicy(BasePolicy):
         return self.act(self.batch(observation), deterministic)
 
 
-class HybridTD3(TD3):
+class DemonstrationBatches:
+    """What both TD3 agents share of demonstrations: while :meth:`set_demonstrations`
+    holds a buffer, ``demo_ratio`` of every batch comes from it (first in the batch).
+    Mixed in before SB3's TD3; the buffer is not saved with the model (a resumed run
+    loads its demonstration file again)."""
+
+    demo_ratio: float
+    demo_buffer: DictReplayBuffer | None
+    replay_buffer: Any
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "demo_buffer"]  # type: ignore[misc]
+
+    def set_demonstrations(self, buffer: DictReplayBuffer) -> None:
+        """Draw ``demo_ratio`` of every batch from ``buffer`` (filled, one env)."""
+        if buffer.size() == 0:
+            raise ValueError("the demonstration buffer is empty")
+        self.demo_buffer = buffer
+
+    def _sample(self, batch_size: int) -> tuple[Any, int]:
+        """A batch of demonstration and online samples (the demonstrations first) and
+        the demonstrations' count."""
+        n_demo = 0
+        if self.demo_buffer is not None and self.demo_ratio > 0.0:
+            n_demo = round(batch_size * self.demo_ratio)
+        online = self.replay_buffer.sample(batch_size - n_demo)
+        if n_demo == 0:
+            return online, 0
+        return concat_samples(self.demo_buffer.sample(n_demo), online), n_demo  # type: ignore[union-attr]
+
+
+class HybridTD3(DemonstrationBatches, TD3):
     """TD3 with per-point hybrid actions (see the module docstring).
 
     Defaults are the low-level column of Table 1. ``gradient_steps`` is not a parameter:
@@ -581,28 +612,6 @@ class HybridTD3(TD3):
         self._update_credit = 0.0
         if _init_setup_model:
             self._setup_model()
-
-    def _excluded_save_params(self) -> list[str]:
-        # Demonstrations live in their own file; a resumed run loads them again.
-        return [*super()._excluded_save_params(), "demo_buffer"]
-
-    def set_demonstrations(self, buffer: HybridReplayBuffer) -> None:
-        """Draw ``demo_ratio`` of every batch from ``buffer`` (filled, one env)."""
-        if buffer.size() == 0:
-            raise ValueError("the demonstration buffer is empty")
-        self.demo_buffer = buffer
-
-    def _sample(self, batch_size: int) -> tuple[HybridSamples, int]:
-        """A batch of online and demonstration samples; the demonstrations come first,
-        and their count is returned."""
-        n_demo = 0
-        if self.demo_buffer is not None and self.demo_ratio > 0.0:
-            n_demo = round(batch_size * self.demo_ratio)
-        online = self.replay_buffer.sample(batch_size - n_demo)  # type: ignore[assignment]
-        if n_demo == 0:
-            return online, 0
-        demo = self.demo_buffer.sample(n_demo)  # type: ignore[union-attr]
-        return concat_samples(demo, online), n_demo
 
     def _setup_model(self) -> None:
         kwargs = self.policy_kwargs
