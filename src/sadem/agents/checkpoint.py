@@ -69,6 +69,18 @@ class LowLevelCheckpoint(NamedTuple):
     meta: CheckpointMeta
     path: Path
 
+    def env_kwargs(self) -> dict[str, Any]:
+        """The Manipulate-v0 arguments the agent's observation and action need: its
+        cloud sizes and its preset's action mode."""
+        from sadem.agents.config import get_preset
+
+        spaces = self.model.observation_space.spaces
+        return {
+            "n_object_points": int(spaces["object_points"].shape[0]),
+            "n_env_points": int(spaces["env_points"].shape[0]),
+            "action_mode": get_preset(self.meta.preset).action_mode,
+        }
+
 
 def save_checkpoint(model: Any, path: str | Path, preset: str, trained_on: dict[str, str]) -> Path:
     """Write ``model`` and its :class:`CheckpointMeta` to ``path`` (``.zip``) atomically."""

@@ -64,7 +64,6 @@ def _demo(args: argparse.Namespace) -> int:
         shipped_high_level,
         shipped_low_level,
     )
-    from sadem.agents.config import get_preset
     from sadem.evaluation.demo import DemoConfig, format_rows, run_demo
     from sadem.evaluation.video import VideoConfig
     from sadem.policies.checkpoint import checkpoint_policy
@@ -81,12 +80,7 @@ def _demo(args: argparse.Namespace) -> int:
         checkpoint = load_low_level(path)
         require_level(checkpoint, "low")
         policy = checkpoint_policy(checkpoint.model)
-        space = checkpoint.model.observation_space
-        sizes = {
-            "n_object_points": int(space["object_points"].shape[0]),
-            "n_env_points": int(space["env_points"].shape[0]),
-            "action_mode": get_preset(checkpoint.meta.preset).action_mode,
-        }
+        sizes = checkpoint.env_kwargs()
         source = f"checkpoint {path}"
     print(f"policy: {source}")
     cfg = DemoConfig(

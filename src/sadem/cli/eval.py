@@ -276,13 +276,11 @@ def _eval_high(args: argparse.Namespace) -> int:
     require_level(high, "high")
     objects = args.objects or high.meta.trained_on.get("objects", "train")
     layout = args.layout or high.meta.trained_on.get("layout", "fixed")
-    n_object, n_env = 128, 128
+    low_env: dict[str, object] = {"n_object_points": 128, "n_env_points": 128}
     if args.low_baseline is None:
         low = load_low_level(args.low_checkpoint or shipped_low_level(objects))
         require_level(low, "low")
-        low_spaces = low.model.observation_space.spaces
-        n_object = low_spaces["object_points"].shape[0]
-        n_env = low_spaces["env_points"].shape[0]
+        low_env = low.env_kwargs()
         low_policy: Policy = CheckpointPolicy(low.model)
         low_source = str(low.path)
     else:
@@ -302,8 +300,7 @@ def _eval_high(args: argparse.Namespace) -> int:
         "sadem/Manipulate-v0",
         objects=objects,
         layout=layout,
-        n_object_points=n_object,
-        n_env_points=n_env,
+        **low_env,
     ).unwrapped
     high_policy = CheckpointPolicy(high.model)
     episodes = tqdm(range(args.episodes), desc="eval high", disable=args.json, leave=False)

@@ -130,8 +130,8 @@ def _policy(args: argparse.Namespace):
             f"checkpoint {checkpoint.path} (preset {checkpoint.meta.preset!r}) regresses "
             "contact positions; the real pipeline runs per-point agents"
         )
-    space = checkpoint.model.observation_space
-    sizes = (int(space["object_points"].shape[0]), int(space["env_points"].shape[0]))
+    kwargs = checkpoint.env_kwargs()
+    sizes = (kwargs["n_object_points"], kwargs["n_env_points"])
     return checkpoint_policy(checkpoint.model), sizes, str(checkpoint.path)
 
 

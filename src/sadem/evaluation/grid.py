@@ -40,7 +40,6 @@ from sadem.agents.checkpoint import (
     shipped_high_level,
     shipped_low_level,
 )
-from sadem.agents.config import get_preset
 from sadem.core.types import STIFFNESS_KINDS, check_choice
 from sadem.envs.decide import NormalizedDecisions
 from sadem.evaluation.rollout import run_episode
@@ -127,25 +126,20 @@ class _Runner:
 
     def __init__(self, cell: Cell, checkpoints: Checkpoints, layout: str) -> None:
         self.cell = cell
-        n_object, n_env, action_mode = 128, 128, "point"
+        low_env: dict[str, Any] = {"n_object_points": 128, "n_env_points": 128}
         if cell.method == "scripted":
             self.low: Any = ScriptedPolicy()
         else:
             low = load_low_level(checkpoints.low_for(cell.method, cell.dataset))
             require_level(low, "low")
-            spaces = low.model.observation_space.spaces
-            n_object = spaces["object_points"].shape[0]
-            n_env = spaces["env_points"].shape[0]
-            action_mode = get_preset(low.meta.preset).action_mode
+            low_env = low.env_kwargs()
             self.low = CheckpointPolicy(low.model)
         self.env = gym.make(
             "sadem/Manipulate-v0",
             objects=cell.dataset,
             layout=layout,
-            action_mode=action_mode,
             adhesive=cell.method == "successive-adhesive",
-            n_object_points=n_object,
-            n_env_points=n_env,
+            **low_env,
         ).unwrapped
         self.decide = self.high = None
         if cell.method == "sadem":
