@@ -39,24 +39,33 @@
 # a searched state's outcomes of up to 17 different actions).
 #
 #   bash scripts/train_low_level.sh single-search|cuboid-search|train-search
+#
+# single-margin, cuboid-margin, train-margin: as SET-lookahead, plus DQfD's large-margin
+# term on the critics for the demonstration half of every batch, at weight 0.1 (the
+# shipped low_single: single-margin's 40 000-step checkpoint).
+#
+#   bash scripts/train_low_level.sh single-margin|cuboid-margin|train-margin
 set -euo pipefail
-set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|single-demos|cuboid-demos|train-demos|single-lookahead|cuboid-lookahead|train-lookahead|single-search|cuboid-search|train-search [RUNS_DIR]}"
+set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin (SET: single, cuboid, train) [RUNS_DIR]}"
 runs="${2:-runs}"
 case "$set_name" in
-    *-demos|*-lookahead|*-search)
+    *-demos|*-lookahead|*-search|*-margin)
         objects="${set_name%-*}"
-        search=()
+        extra=()
         if [ "${set_name##*-}" = search ]; then
             run_dir="$runs/low_${objects}_search"
             demos="$runs/demos_${objects}_search.npz"
             sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
                 --policy lookahead --keep-search --no-progress
-            search=(--search-data)
-        elif [ "${set_name##*-}" = lookahead ]; then
-            run_dir="$runs/low_${objects}_lookahead"
+            extra=(--search-data)
+        elif [ "${set_name##*-}" = lookahead ] || [ "${set_name##*-}" = margin ]; then
+            run_dir="$runs/low_${objects}_${set_name##*-}"
             demos="$runs/demos_${objects}_lookahead.npz"
             sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
                 --policy lookahead --no-progress
+            if [ "${set_name##*-}" = margin ]; then
+                extra=(--margin-weight 0.1)
+            fi
         else
             run_dir="$runs/low_${objects}_demos"
             demos="$runs/demos_${objects}.npz"
@@ -70,14 +79,14 @@ case "$set_name" in
         fi
         exec sadem train low --out "$run_dir" "${flags[@]}" --preset cpu-object \
             --learning-rate 3e-4 --critic-updates-per-step 0.5 --demos "$demos" \
-            --demo-ratio 0.5 --bc-weight 0.1 "${search[@]}"
+            --demo-ratio 0.5 --bc-weight 0.1 "${extra[@]}"
         ;;
 esac
 case "$set_name" in
     single) objects=single; steps=500000; switch=127362 ;;
     cuboid) objects=cuboid; steps=1000000; switch=94193 ;;
     cuboid-from-single) objects=cuboid; steps=1000000; switch=0 ;;
-    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search (SET: single, cuboid, train)" >&2; exit 2 ;;
+    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin (SET: single, cuboid, train)" >&2; exit 2 ;;
 esac
 run_dir="$runs/low_${set_name//-/_}"
 common=(--preset cpu --objects "$objects" --stiffness mixed --action-type mixed
