@@ -160,8 +160,9 @@ class DecideEnv(BinEnv):
     * ``maps``: success maps: a directory of map files
       (:func:`sadem.reward.success_map.load_map_directory`), a dict keyed by
       ``(object_name, strategy, stiffness)``, or ``None`` for the maps shipped in
-      ``sadem/reward/maps`` (the rectangular box, measured with the scripted strategies)
-      when present, else the analytic stand-in.
+      ``sadem/reward/maps`` (the rectangular box, rigid and k_s 50 and 120 N/m, measured
+      with the shipped low-level agent ``low_single``, 10 trials a cell) when present,
+      else the analytic stand-in; objects without a map take the analytic stand-in.
     * ``n_env_points`` (256), ``n_grasp_points`` (256): cloud sizes; ``probe`` (a
       :class:`~sadem.sim.probing.ProbeConfig`: T = 4 presses, N_t = 32 points).
     * ``reward``: :class:`HighLevelRewardConfig`; ``gripper``, ``grasp_prior``,
