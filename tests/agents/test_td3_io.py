@@ -43,12 +43,28 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
 
 
 def test_shipped_checkpoints_load_with_their_presets():
-    # low_single is of the earlier format (no sadem.json: the legacy path), low_cuboid
-    # of the current one.
-    for name, preset in (("single", "cpu"), ("cuboid", "cpu-object")):
+    for name, preset in (("single", "cpu-object"), ("cuboid", "cpu-object")):
         loaded = load_checkpoint(shipped_low_level(name), preset)
         assert loaded.meta.trained_on["objects"] == name
         assert isinstance(loaded.model, HybridTD3)
+
+
+def test_checkpoints_of_the_earlier_format_load(tmp_path):
+    # Before sadem.json, the preset and the scene were attributes of the saved model.
+    model, env = short_run(0)
+    model.preset, model.trained_on = "cpu", {"objects": "single", "layout": "fixed"}
+    model.save(tmp_path / "old.zip")
+    with zipfile.ZipFile(tmp_path / "old.zip") as archive:
+        assert "sadem.json" not in archive.namelist()
+    loaded = load_checkpoint(tmp_path / "old.zip", "cpu")
+    assert loaded.meta.preset == "cpu"
+    assert loaded.meta.trained_on == {"objects": "single", "layout": "fixed"}
+    obs = env.reset()
+    np.testing.assert_array_equal(
+        model.predict(obs, deterministic=True)[0], loaded.model.predict(obs, deterministic=True)[0]
+    )
+    with pytest.raises(ValueError, match="trained with preset 'cpu', not 'paper'"):
+        load_checkpoint(tmp_path / "old.zip", "paper")
 
 
 def test_replay_buffer_npz_round_trip_keeps_only_filled_part(tmp_path):
