@@ -21,10 +21,9 @@ from pathlib import Path
 from sadem.reward.success_map import SHIPPED_MAPS, SuccessMap, map_filename
 
 
-def checkpoint_identity(path: Path) -> str:
-    """``<file name> sha256:<first 16 hex digits>``: the policy field of a shipped map."""
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    return f"{path.name} sha256:{digest}"
+def digest(path: Path) -> str:
+    """The first 16 hex digits of the file's sha256."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
 def main() -> None:
@@ -32,7 +31,8 @@ def main() -> None:
     parser.add_argument("map_dir", type=Path)
     parser.add_argument("--checkpoint", type=Path, required=True)
     args = parser.parse_args()
-    identity = checkpoint_identity(args.checkpoint)
+    expected = digest(args.checkpoint)
+    identity = f"{args.checkpoint.name} sha256:{expected}"  # the policy field of a shipped map
     paths = sorted(args.map_dir.glob("*.npz"))
     if not paths:
         raise SystemExit(f"{args.map_dir} holds no map (.npz)")
@@ -42,7 +42,7 @@ def main() -> None:
         if not smap.is_complete:
             raise SystemExit(f"{path} is not complete ({int(smap.done.sum())} cells measured)")
         source = Path(smap.meta.policy)
-        if not source.is_file() or checkpoint_identity(source).split()[1] != identity.split()[1]:
+        if not source.is_file() or digest(source) != expected:
             raise SystemExit(
                 f"{path} was measured with policy {smap.meta.policy!r}, not with "
                 f"{args.checkpoint} ({identity})"
