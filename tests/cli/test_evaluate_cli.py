@@ -155,3 +155,14 @@ def test_eval_low_scores_a_successive_adhesive_agent_without_returns(capsys):
     for path, expected in ((adhesive, True), (shipped_low_level(), False)):
         assert main([*argv, str(path)]) == 0
         assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["adhesive"] is expected
+
+
+def test_eval_high_search_decides_without_an_agent(tmp_path, capsys):
+    argv = ["eval", "high", "--search", "--objects", "single", "--episodes", "2", "--json"]
+    assert main([*argv, "--low-baseline", "scripted"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["checkpoint"] == "search" and result["episodes"] == 2
+    assert 0.0 <= result["map_success"] <= 1.0
+    with pytest.raises(SystemExit):  # a search is no agent: not both
+        main([*argv, "--checkpoint", str(tmp_path / "high.zip")])
+    assert "not allowed with argument" in capsys.readouterr().err

@@ -12,7 +12,7 @@ from sadem.core.geometry import quat_to_mat, yaw_of
 from sadem.envs.decide import DecideEnv, decode_action, plane_subset
 from sadem.reward.success_map import SuccessMap, SuccessMapMeta
 from sadem.sim.probing import dent_depths
-from sadem.tasks.decide import high_level_reward, suggested_pose
+from sadem.tasks.decide import high_level_reward
 
 
 def small_env(**kwargs) -> DecideEnv:
@@ -29,7 +29,7 @@ def env():
 
 def oracle_action(env: DecideEnv, obs: dict, action_type: str) -> np.ndarray:
     """The plane point nearest the suggested pose of ``action_type``, upright, its yaw."""
-    suggested = suggested_pose(env._obj, env.initial, env.panels, action_type, env.task)
+    suggested = env.suggested(action_type)
     plane = plane_subset(obs["env_points"], obs["env_labels"])
     index = int(np.argmin(np.linalg.norm(plane[:, :2] - suggested.pos[:2], axis=1)))
     yaw = float(np.mod(yaw_of(quat_to_mat(suggested.quat)), 2 * math.pi))

@@ -69,11 +69,19 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "Prints the map-predicted success S of the decisions (Eq. 5), the executed success "
         "and the strategy chosen by stiffness.",
     )
-    high.add_argument(
+    decider = high.add_mutually_exclusive_group()
+    decider.add_argument(
         "--checkpoint",
         type=Path,
         default=None,
         help="high-level model .zip or run directory (default: the shipped agent)",
+    )
+    decider.add_argument(
+        "--search",
+        action="store_true",
+        help="decide by searching the env's own reward over every z-up decision (a "
+        "privileged reference: it reads the maps and the true stiffness): the ceiling of "
+        "map_success and the types the maps justify",
     )
     executor = high.add_mutually_exclusive_group()
     executor.add_argument(
@@ -269,13 +277,24 @@ def _eval_high(args: argparse.Namespace) -> int:
     from sadem.pipeline.episode import run_pipeline_episode, summarize
     from sadem.policies import Policy, reference_policy
     from sadem.policies.checkpoint import CheckpointPolicy
+    from sadem.policies.decision_search import DecisionSearchPolicy
 
-    if args.checkpoint is None and not shipped_high_level().is_file():
-        raise ValueError("no high-level agent is shipped in this install: give --checkpoint")
-    high = load_low_level(args.checkpoint or shipped_high_level())
-    require_level(high, "high")
-    objects = args.objects or high.meta.trained_on.get("objects", "train")
-    layout = args.layout or high.meta.trained_on.get("layout", "fixed")
+    if args.search:
+        high = None
+        objects, layout = args.objects or "train", args.layout or "fixed"
+        clouds = {}
+    else:
+        if args.checkpoint is None and not shipped_high_level().is_file():
+            raise ValueError("no high-level agent is shipped in this install: give --checkpoint")
+        high = load_low_level(args.checkpoint or shipped_high_level())
+        require_level(high, "high")
+        objects = args.objects or high.meta.trained_on.get("objects", "train")
+        layout = args.layout or high.meta.trained_on.get("layout", "fixed")
+        spaces = high.model.observation_space.spaces
+        clouds = {
+            "n_env_points": spaces["env_points"].shape[0],
+            "n_grasp_points": spaces["grasp_points"].shape[0],
+        }
     low_env: dict[str, object] = {"n_object_points": 128, "n_env_points": 128}
     if args.low_baseline is None:
         low = load_low_level(args.low_checkpoint or shipped_low_level(objects))
@@ -285,15 +304,9 @@ def _eval_high(args: argparse.Namespace) -> int:
         low_source = str(low.path)
     else:
         low_policy, low_source = reference_policy(args.low_baseline, args.seed), args.low_baseline
-    spaces = high.model.observation_space.spaces
     decide = NormalizedDecisions(
         gym.make(
-            "sadem/Decide-v0",
-            objects=objects,
-            stiffness=args.stiffness,
-            layout=layout,
-            n_env_points=spaces["env_points"].shape[0],
-            n_grasp_points=spaces["grasp_points"].shape[0],
+            "sadem/Decide-v0", objects=objects, stiffness=args.stiffness, layout=layout, **clouds
         )
     )
     manipulate = gym.make(
@@ -302,7 +315,9 @@ def _eval_high(args: argparse.Namespace) -> int:
         layout=layout,
         **low_env,
     ).unwrapped
-    high_policy = CheckpointPolicy(high.model)
+    high_policy: Policy = (
+        DecisionSearchPolicy(decide.unwrapped) if high is None else CheckpointPolicy(high.model)
+    )
     episodes = tqdm(range(args.episodes), desc="eval high", disable=args.json, leave=False)
     try:
         results = [
@@ -314,7 +329,7 @@ def _eval_high(args: argparse.Namespace) -> int:
         manipulate.close()
     summary = {
         **summarize(results),
-        "checkpoint": str(high.path),
+        "checkpoint": "search" if high is None else str(high.path),
         "low_level": low_source,
         "objects": objects,
         "stiffness": args.stiffness,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
+from typing import NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -44,6 +45,7 @@ __all__ = [
     "DecideEnv",
     "HighLevelRewardConfig",
     "NormalizedDecisions",
+    "UprightDecisions",
     "decode_action",
     "plane_subset",
 ]
@@ -73,6 +75,18 @@ def decode_action(action: np.ndarray) -> tuple[int, np.ndarray, str]:
 
 
 MapSet = Mapping[tuple[str, str, float], SuccessMap]
+
+
+class UprightDecisions(NamedTuple):
+    """Eq. 5-6 over a grid of z-up decisions of one scene
+    (:meth:`DecideEnv.upright_decisions`)."""
+
+    yaws: np.ndarray
+    """``(Y,)`` the yaws (rad) of the grid."""
+    success: np.ndarray
+    """``(N_p, Y)`` S of Eq. 5 at each plane point and yaw (the same for both types)."""
+    reward: np.ndarray
+    """``(2, N_p, Y)`` Eq. 6 without the collision term, for poke (0) and flip (1)."""
 
 
 class DecideEnv(BinEnv):
@@ -218,6 +232,7 @@ class DecideEnv(BinEnv):
         )
         self._maps, self.map_origin = _load_maps(maps)
         self._functions: dict[tuple[str, str, float], SuccessFunction] = {}
+        self._suggested: dict[str, Pose] = {}
 
         t, n_t = self.probe_cfg.n_presses, self.probe_cfg.n_points
         b = WORLD_BOUND
@@ -291,6 +306,7 @@ class DecideEnv(BinEnv):
             "grasp_points": np.clip(grasp_points[pick], -b, b).astype(np.float32),
             "grasp_labels": grasp_labels[pick].astype(np.float32),
         }
+        self._suggested = {}
         self._done = False
         return self._observation(), self._base_info()
 
@@ -298,6 +314,15 @@ class DecideEnv(BinEnv):
         self._require_reset("step")
         if self._done:
             raise RuntimeError("the episode has ended (one decision per episode); call reset()")
+        reward, info = self.evaluate(action)
+        self._done = True
+        return self._observation(), reward, True, False, info
+
+    def evaluate(self, action) -> tuple[float, dict]:
+        """The reward and ``info`` that ``step(action)`` would give in this scene, without
+        taking the decision: the episode goes on. For searches over decisions
+        (:class:`sadem.policies.decision_search.DecisionSearchPolicy`)."""
+        self._require_reset("evaluate")
         index, rot, action_type = self._parse_action(action)
         cfg = self.reward_cfg
         xy = self._obs["env_points"][index, :2].astype(np.float64)
@@ -306,14 +331,8 @@ class DecideEnv(BinEnv):
 
         s_flip, src_flip = self._map_value("flip", xy, theta)
         s_poke, src_poke = self._map_value("poke", xy, theta)
-        if cfg.continuous:
-            s = success_rate(
-                self.k_s, s_flip, s_poke, cfg.k_low, cfg.k_high, kappa_distance=cfg.kappa_distance
-            )
-        else:
-            s = success_rate_discrete(self.k_s, s_flip, s_poke, cfg.k_low, cfg.k_high)
-        s = float(s)
-        suggested = suggested_pose(self._obj, self.initial, self.panels, action_type, self.task)
+        s = float(self._success(s_flip, s_poke))
+        suggested = self.suggested(action_type)
         d_ori = float(quaternion_distance(planned.quat, suggested.quat))
         d_pos = float(position_distance(xy, suggested.pos[:2]))
         collides = plan_collides(
@@ -326,7 +345,6 @@ class DecideEnv(BinEnv):
         reward = float(
             high_level_reward(s, d_ori, d_pos, np.bool_(collides), cfg.phi1, cfg.phi2, cfg.r_col)
         )
-        self._done = True
         info = self._base_info()
         info.update(
             {
@@ -336,8 +354,8 @@ class DecideEnv(BinEnv):
                 "planned_quat": planned.quat.copy(),
                 "planned_yaw": float(np.mod(theta, 2.0 * math.pi)),
                 "S": s,
-                "S_flip": s_flip,
-                "S_poke": s_poke,
+                "S_flip": float(s_flip),
+                "S_poke": float(s_poke),
                 "D_ori": d_ori,
                 "D_pos": d_pos,
                 "collides": bool(collides),
@@ -347,7 +365,46 @@ class DecideEnv(BinEnv):
                 "map_source": {"flip": src_flip, "poke": src_poke},
             }
         )
-        return self._observation(), reward, True, False, info
+        return reward, info
+
+    def suggested(self, action_type: str) -> Pose:
+        """The suggested pose of ``action_type`` (``"poke"`` / ``"flip"``) in this scene,
+        the pose D_ori and D_pos are measured to."""
+        self._require_reset("suggested")
+        if action_type not in self._suggested:
+            self._suggested[action_type] = suggested_pose(
+                self._obj, self.initial, self.panels, action_type, self.task
+            )
+        return self._suggested[action_type]
+
+    def upright_decisions(self, yaws: np.ndarray) -> UprightDecisions:
+        """Eq. 5-6 for every z-up decision of this scene at once: each plane point (the
+        rows of ``env_points[:N_p]``) x each yaw of ``yaws`` ``(Y,)`` (rad) x each type.
+
+        The collision term is left out (it needs the object's hulls per decision;
+        :meth:`evaluate` adds it), so ``reward`` is an upper bound of ``step``'s reward
+        and equal to it for every plan that does not collide.
+        """
+        self._require_reset("upright_decisions")
+        cfg = self.reward_cfg
+        yaws = np.asarray(yaws, dtype=np.float64).reshape(-1)
+        if yaws.size == 0 or not np.isfinite(yaws).all():
+            raise ValueError(f"yaws must be a non-empty finite array, got {yaws!r}")
+        xy = self._obs["env_points"][: self.n_plane_points, :2].astype(np.float64)
+        x, y, theta = xy[:, :1], xy[:, 1:], yaws[None, :]
+        s_flip = self._map_values("flip", x, y, theta)
+        s_poke = self._map_values("poke", x, y, theta)
+        success = np.broadcast_to(self._success(s_flip, s_poke), (len(xy), len(yaws)))
+        quats = np.stack(
+            [np.cos(yaws / 2.0), np.zeros_like(yaws), np.zeros_like(yaws), np.sin(yaws / 2.0)], -1
+        )
+        rewards = []
+        for action_type in ACTION_TYPES:
+            suggested = self.suggested(action_type)
+            d_ori = np.asarray(quaternion_distance(quats, suggested.quat)).reshape(1, -1)
+            d_pos = np.linalg.norm(xy - suggested.pos[:2], axis=1).reshape(-1, 1)
+            rewards.append(success * np.exp(-(cfg.phi1 * d_ori + cfg.phi2 * d_pos)) - 1.0)
+        return UprightDecisions(yaws, np.array(success), np.stack(rewards))
 
     # -- internals -------------------------------------------------------------------
 
@@ -379,13 +436,28 @@ class DecideEnv(BinEnv):
             raise ValueError(f"action type must lie in [-1, 1], got {a[4]}")
         return decode_action(a)
 
+    def _success(self, s_flip, s_poke):
+        """Eq. 5 at this episode's k_s (continuous, or the discrete ablation)."""
+        cfg = self.reward_cfg
+        if cfg.continuous:
+            return success_rate(
+                self.k_s, s_flip, s_poke, cfg.k_low, cfg.k_high, kappa_distance=cfg.kappa_distance
+            )
+        return success_rate_discrete(self.k_s, s_flip, s_poke, cfg.k_low, cfg.k_high)
+
     def _map_value(self, strategy: str, xy: np.ndarray, theta: float) -> tuple[float, str]:
         key = _nearest_map(self._maps, self._obj.name, strategy, self.k_s)
+        value = self._map_values(strategy, xy[0], xy[1], theta)
+        return float(value), "analytic" if key is None else "measured"
+
+    def _map_values(self, strategy: str, x, y, theta) -> np.ndarray:
+        """The object's ``strategy`` map (or the analytic stand-in) at broadcast targets."""
+        key = _nearest_map(self._maps, self._obj.name, strategy, self.k_s)
         if key is None:
-            return float(synthetic_success_probability(strategy, xy[0], xy[1], theta)), "analytic"
+            return np.asarray(synthetic_success_probability(strategy, x, y, theta))
         if key not in self._functions:
             self._functions[key] = SuccessFunction(self._maps[key])
-        return float(self._functions[key](xy[0], xy[1], theta)), "measured"
+        return np.asarray(self._functions[key](x, y, theta))
 
 
 def _load_maps(maps) -> tuple[dict[tuple[str, str, float], SuccessMap], str]:

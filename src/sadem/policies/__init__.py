@@ -5,6 +5,9 @@
 - :mod:`~sadem.policies.checkpoint`: a trained agent loaded from a checkpoint.
 - :mod:`~sadem.policies.lookahead`: the scripted strategies improved by rollouts in the
   simulator they act in (a privileged demonstrator).
+
+One high-level reference shares the interface on ``sadem/Decide-v0``:
+:mod:`~sadem.policies.decision_search`, the decision that maximizes the env's own reward.
 """
 
 from sadem.policies.base import Policy, ScoredPolicy

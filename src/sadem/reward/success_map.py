@@ -646,18 +646,24 @@ def _draw_decisions(ax_a: Any, ax_b: Any, decisions: Decisions) -> None:
 # --------------------------------------------------------------------------- synthetic trials
 
 
-def synthetic_success_probability(strategy: str, x: float, y: float, theta_z: float) -> float:
+def synthetic_success_probability(
+    strategy: str, x: ArrayLike, y: ArrayLike, theta_z: ArrayLike
+) -> float | NDArray[np.float64]:
     """An analytic stand-in for a policy, shaped like Fig. 8, for tests and demos only.
 
     Poke succeeds away from the bin edge; flip only near the edge, best when the yaw puts
-    the object's long (x) axis along the nearest wall.
+    the object's long (x) axis along the nearest wall. Arguments broadcast; a ``float``
+    comes back for scalars.
     """
-    edge_gap = 0.2 - max(abs(x), abs(y))  # distance to the edge of the feasible space
+    xs, ys, ts = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (x, y, theta_z)))
+    edge_gap = 0.2 - np.maximum(np.abs(xs), np.abs(ys))  # distance to the feasible edge
     if strategy == "poke":
-        return 0.9 / (1.0 + math.exp(-(edge_gap - 0.04) / 0.01))
-    wall_along_x = abs(y) > abs(x)  # nearest wall runs along x
-    alignment = abs(math.cos(theta_z)) if wall_along_x else abs(math.sin(theta_z))
-    return 0.95 * math.exp(-((edge_gap / 0.04) ** 2)) * alignment
+        result = 0.9 / (1.0 + np.exp(-(edge_gap - 0.04) / 0.01))
+    else:
+        wall_along_x = np.abs(ys) > np.abs(xs)  # nearest wall runs along x
+        alignment = np.where(wall_along_x, np.abs(np.cos(ts)), np.abs(np.sin(ts)))
+        result = 0.95 * np.exp(-((edge_gap / 0.04) ** 2)) * alignment
+    return float(result) if result.ndim == 0 else result
 
 
 def synthetic_trial(
