@@ -512,7 +512,9 @@ class HybridTD3(DemonstrationBatches, TD3):
         point's, as the greedy evaluation policy acts).
     :param bc_weight: weight of a behaviour-cloning term on the actor for the
         demonstration samples: ``1 - cos`` between the actor's parameters at the
-        demonstrated point and the demonstrated parameters (unit push directions).
+        demonstrated point and the demonstrated parameters (unit push directions), or
+        their mean squared error (bounded ``tanh`` parameters: the high level's pose
+        and type).
     :param margin_weight: weight of a large-margin term on the critics for the
         demonstration samples (DQfD, Hester et al. 2018, Eq. 2, per point): the
         demonstrated point must score ``margin`` above every point farther than
@@ -747,11 +749,14 @@ class HybridTD3(DemonstrationBatches, TD3):
         return -(weights * q.masked_fill(weights == 0, 0.0)).sum(-1).mean()
 
     def bc_loss(self, obs: CloudBatch, actions: th.Tensor, n_demo: int) -> th.Tensor:
-        """``1 - cos`` between the actor's parameters at the first ``n_demo`` samples'
-        chosen points and the parameters they took (the demonstrations)."""
+        """How far the actor's parameters at the first ``n_demo`` samples' chosen points
+        are from the parameters they took (the demonstrations): ``1 - cos`` for unit
+        directions, the mean squared error for bounded (``tanh``) parameters."""
         index = actions[:n_demo, :1].round().long()  # (n, 1)
         demo = CloudBatch(*(_head(field, n_demo) for field in obs))
         params = self.actor(demo, index=index)[:, 0]  # (n, P)
+        if self.policy.param_kind == "tanh":
+            return F.mse_loss(params, actions[:n_demo, 1:])
         return (1.0 - F.cosine_similarity(params, actions[:n_demo, 1:], dim=-1)).mean()
 
     def margin_loss(self, obs: CloudBatch, batch: HybridSamples, n_demo: int) -> th.Tensor:
@@ -768,9 +773,10 @@ class HybridTD3(DemonstrationBatches, TD3):
         q_all = self.critic(demo, proposed, features=features)  # (n_critics, n, M)
         chosen = features.gather(1, index[..., None].expand(-1, -1, features.shape[-1]))
         q_demo = self.critic(demo, actions[:, None, 1:], features=chosen)[:, :, 0]
-        points = batch.observations["object_points"][:n_demo].float()  # (n, N_o, 3)
+        selectable = self.policy.spec.clouds[self.policy.spec.selectable].points
+        points = batch.observations[selectable][:n_demo].float()  # (n, N_sel, 3)
         centre = points.gather(1, index[..., None].expand(-1, -1, 3))  # (n, 1, 3)
-        far = (points - centre).norm(dim=-1) > self.margin_radius  # (n, N_o)
+        far = (points - centre).norm(dim=-1) > self.margin_radius  # (n, N_sel)
         bonus = self.margin * far[:, : q_all.shape[-1]].to(q_all.dtype)
         scores = q_all + bonus
         if demo.mask is not None:

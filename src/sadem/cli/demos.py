@@ -17,7 +17,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         description="Play a demonstrator on seeded scenes and keep the episodes that reach "
         "their target (whole episodes: a flip's setup pushes included): the scripted "
         "strategies, or the scripted strategies improved by simulated rollouts "
-        "(lookahead). Resumable: rerunning the same command continues the file.",
+        "(lookahead); or, for the high level, Decide-v0 decisions of the decision search "
+        "(search; every one kept; --n-object-points sizes the grasp cloud). Resumable: "
+        "rerunning the same command continues the file.",
     )
     build.add_argument("--out", type=Path, required=True, help="demonstration file (.npz)")
     build.add_argument("--objects", default="single", help="object set or object name")
@@ -30,7 +32,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--seed", type=non_negative_int, default=None, help="first scene's seed")
     build.add_argument(
         "--policy",
-        choices=("scripted", "lookahead"),
+        choices=("scripted", "lookahead", "search"),
         default="scripted",
         help="the demonstrator",
     )

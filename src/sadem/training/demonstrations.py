@@ -3,9 +3,14 @@
 The demonstrator is the scripted strategies (``policy="scripted"``) or the scripted
 strategies improved by simulated rollouts (``policy="lookahead"``,
 :class:`~sadem.policies.lookahead.LookaheadPolicy`: it succeeds wherever the scripted
-strategies do, and in some scenes where they do not).
+strategies do, and in some scenes where they do not). For the high level,
+``policy="search"`` records ``sadem/Decide-v0`` decisions of
+:class:`~sadem.policies.decision_search.DecisionSearchPolicy` (the best decision by the
+env's own reward), every one of them kept, in the actions' units of the trained agents
+(:class:`~sadem.envs.decide.NormalizedDecisions`).
 
-A demonstration file (``.npz``) holds raw transitions of ``sadem/Manipulate-v0``
+A demonstration file (``.npz``) holds raw transitions of ``sadem/Manipulate-v0`` (or
+Decide-v0)
 (observations, actions, rewards, terminations) of the episodes that reached their target,
 in the order they were played, plus what they were recorded with. It does not depend on
 the agent preset: a run plans the backbone's geometry of each transition when it loads
@@ -38,15 +43,20 @@ from tqdm.auto import tqdm
 
 from sadem.core.io import atomic_path, open_npz
 from sadem.core.types import ACTION_TYPES
+from sadem.envs.decide import NormalizedDecisions
 from sadem.envs.manipulate import CONTACT_MODES, contact_action
 from sadem.policies.base import Policy
+from sadem.policies.decision_search import DecisionSearchPolicy
 from sadem.policies.lookahead import LookaheadPolicy, Transition
 from sadem.policies.scripted import ScriptedPolicy
+from sadem.training.run import DECIDE, MANIPULATE
 
 FORMAT = "sadem.demos/1"
 SEARCH = "search/"
 """The search transitions' arrays are named ``search/actions``, ``search/obs/...``."""
-DEMONSTRATORS = ("scripted", "lookahead")
+DEMONSTRATORS = ("scripted", "lookahead", "search")
+DECISIONS = "search"
+"""The demonstrator of Decide-v0; the others act in Manipulate-v0."""
 SEED_BASE = 5_000_000
 """Demonstration scenes use seeds from here: far from training, validation (1e6) and
 held-out (2e6) scenes."""
@@ -87,6 +97,17 @@ class DemonstrationConfig:
             )
         if self.keep_search and self.policy != "lookahead":
             raise ValueError(f"keep_search needs the lookahead demonstrator, not {self.policy!r}")
+        if self.policy == DECISIONS and (self.adhesive or self.action_type != "mixed"):
+            raise ValueError(
+                "the decision search records Decide-v0, which has no adhesive setting and "
+                f"chooses the action type itself; got adhesive={self.adhesive}, "
+                f"action_type={self.action_type!r}"
+            )
+
+    @property
+    def env_id(self) -> str:
+        """The environment the demonstrations were recorded in."""
+        return DECIDE if self.policy == DECISIONS else MANIPULATE
 
 
 @dataclass
@@ -116,7 +137,10 @@ class Transitions:
             for store, column in ((self.obs, 0), (self.next_obs, 3)):
                 rows = np.stack([np.asarray(t[column][key]) for t in steps])
                 store[key] = rows if key not in store else np.concatenate([store[key], rows])
-        self.actions = np.concatenate([self.actions, np.stack([t[1] for t in steps])])
+        actions = np.stack([t[1] for t in steps])
+        # An empty set takes the width of the first actions (4 or 6 in Manipulate-v0, 5
+        # in Decide-v0).
+        self.actions = np.concatenate([self.actions, actions]) if len(self) else actions
         self.rewards = np.concatenate([self.rewards, [t[2] for t in steps]])
         self.dones = np.concatenate([self.dones, [float(t[4]) for t in steps]])
         self.timeouts = np.concatenate([self.timeouts, [float(t[5]) for t in steps]])
@@ -222,6 +246,8 @@ class Demonstrations:
 def _demonstrator(env: gym.Env, config: DemonstrationConfig, seed: int) -> Policy:
     """The demonstrator of one scene; the lookahead's candidates are drawn from the
     scene's ``seed``, so a scene gets the same ones however the build was resumed."""
+    if config.policy == DECISIONS:
+        return DecisionSearchPolicy(env.unwrapped)
     if config.policy == "lookahead":
         return LookaheadPolicy(
             env.unwrapped,
@@ -260,16 +286,7 @@ def build_demonstrations(
         demos.config = config
     else:
         demos = Demonstrations(config, Transitions.empty(), Transitions.empty(), 0, 0)
-    env = gym.make(
-        "sadem/Manipulate-v0",
-        objects=config.objects,
-        stiffness=config.stiffness,
-        action_type=config.action_type,
-        layout=config.layout,
-        n_object_points=config.n_object_points,
-        n_env_points=config.n_env_points,
-        adhesive=config.adhesive,
-    )
+    env = _make_env(config)
     pending: list[Transition] = []
     pending_search: list[Transition] = []
     todo = range(demos.episodes_played, config.episodes)
@@ -294,7 +311,8 @@ def build_demonstrations(
                 episode.append((obs, action, float(reward), next_obs, terminated, truncated))
                 obs, done = next_obs, terminated or truncated
             demos.episodes_played += 1
-            if config.keep == "all" or info["is_success"]:
+            # A decision has no success flag: every searched decision is kept.
+            if config.keep == "all" or config.policy == DECISIONS or info["is_success"]:
                 pending.extend(episode)
                 demos.episodes_kept += 1
             if isinstance(policy, LookaheadPolicy):
@@ -308,6 +326,30 @@ def build_demonstrations(
     _flush(demos, pending, pending_search)
     demos.save(path)
     return demos
+
+
+def _make_env(config: DemonstrationConfig) -> gym.Env:
+    if config.policy == DECISIONS:
+        return NormalizedDecisions(
+            gym.make(
+                config.env_id,
+                objects=config.objects,
+                stiffness=config.stiffness,
+                layout=config.layout,
+                n_env_points=config.n_env_points,
+                n_grasp_points=config.n_object_points,
+            )
+        )
+    return gym.make(
+        config.env_id,
+        objects=config.objects,
+        stiffness=config.stiffness,
+        action_type=config.action_type,
+        layout=config.layout,
+        n_object_points=config.n_object_points,
+        n_env_points=config.n_env_points,
+        adhesive=config.adhesive,
+    )
 
 
 def fill_buffer(buffer: Any, demos: Transitions) -> None:

@@ -21,6 +21,7 @@ from sadem.training.demonstrations import Demonstrations, Transitions, fill_buff
 from sadem.training.run import (
     CONFIG,
     DECIDE,
+    MANIPULATE,
     RECORDS,
     REPLAY_BUFFER,
     RunConfig,
@@ -65,6 +66,11 @@ def _transitions(path: Path, run: RunConfig, agent: AgentConfig, search: bool) -
     them (:meth:`~sadem.training.demonstrations.Transitions.for_agent`). A file recorded
     with or without returns between steps serves only runs of the same kind."""
     demos = Demonstrations.load(path)
+    if run.env in (DECIDE, MANIPULATE) and demos.config.env_id != run.env:
+        raise ValueError(
+            f"{path} holds {demos.config.env_id} transitions (demonstrator "
+            f"{demos.config.policy!r}), this run trains on {run.env}"
+        )
     if demos.config.adhesive != run.adhesive:
         raise ValueError(
             f"{path} was recorded with adhesive={demos.config.adhesive}, this run has "
