@@ -329,23 +329,14 @@ def build_demonstrations(
 
 
 def _make_env(config: DemonstrationConfig) -> gym.Env:
+    scene = {"objects": config.objects, "stiffness": config.stiffness, "layout": config.layout}
     if config.policy == DECISIONS:
-        return NormalizedDecisions(
-            gym.make(
-                config.env_id,
-                objects=config.objects,
-                stiffness=config.stiffness,
-                layout=config.layout,
-                n_env_points=config.n_env_points,
-                n_grasp_points=config.n_object_points,
-            )
-        )
+        clouds = {"n_env_points": config.n_env_points, "n_grasp_points": config.n_object_points}
+        return NormalizedDecisions(gym.make(config.env_id, **scene, **clouds))
     return gym.make(
         config.env_id,
-        objects=config.objects,
-        stiffness=config.stiffness,
+        **scene,
         action_type=config.action_type,
-        layout=config.layout,
         n_object_points=config.n_object_points,
         n_env_points=config.n_env_points,
         adhesive=config.adhesive,
