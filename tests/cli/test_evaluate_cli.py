@@ -166,3 +166,17 @@ def test_eval_high_search_decides_without_an_agent(tmp_path, capsys):
     with pytest.raises(SystemExit):  # a search is no agent: not both
         main([*argv, "--checkpoint", str(tmp_path / "high.zip")])
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_eval_high_ablation_takes_its_shipped_agent(capsys):
+    from sadem.agents.checkpoint import shipped_ablation
+
+    argv = ["eval", "high", "--objects", "single", "--episodes", "1", "--json"]
+    assert main([*argv, "--ablation", "discrete-reward", "--low-baseline", "scripted"]) == 2
+    assert "its reward equals the full method's" in capsys.readouterr().err
+    path = shipped_ablation("no-memory")
+    if not path.is_file():
+        pytest.skip("no ablation agent ships in this checkout")
+    assert main([*argv, "--ablation", "no-memory", "--low-baseline", "scripted"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["checkpoint"] == str(path)

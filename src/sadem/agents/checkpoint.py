@@ -36,6 +36,7 @@ __all__ = [
     "agent_level",
     "require_level",
     "shipped",
+    "shipped_ablation",
     "shipped_high_level",
     "shipped_low_level",
     "write_latest",
@@ -198,6 +199,27 @@ def shipped_low_level(objects: str | None = None) -> Path:
 def shipped_high_level() -> Path:
     """The shipped high-level checkpoint (``high.zip``); it may not exist in a bare install."""
     return SHIPPED_CHECKPOINTS / "high.zip"
+
+
+def shipped_ablation(ablation: str) -> Path:
+    """The shipped agent of a high-level ablation (``high_no_stiffness.zip``,
+    ``high_no_memory.zip``); it may not exist in a bare install.
+
+    The discrete-reward ablation has none: Eq. 5's two variants differ only for k_s
+    between the thresholds (200-1000 N/m), and no scene of this world has such a
+    stiffness, so it trains exactly as the full method.
+    """
+    if ablation == "discrete-reward":
+        raise ValueError(
+            "no discrete-reward agent ships: its reward equals the full method's on every "
+            "scene of this world (no k_s between k_low and k_high), so high.zip is it; "
+            "train one with sadem train high --ablation discrete-reward"
+        )
+    if ablation not in ("no-stiffness", "no-memory"):
+        raise ValueError(
+            f"unknown ablation {ablation!r}; use no-stiffness, no-memory or discrete-reward"
+        )
+    return SHIPPED_CHECKPOINTS / f"high_{ablation.replace('-', '_')}.zip"
 
 
 def shipped(name: str) -> Path | None:

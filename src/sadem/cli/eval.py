@@ -77,6 +77,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="high-level model .zip or run directory (default: the shipped agent)",
     )
     decider.add_argument(
+        "--ablation",
+        choices=("no-stiffness", "no-memory", "discrete-reward"),
+        default=None,
+        help="the shipped agent of one of the paper's ablations (high_no_stiffness.zip, "
+        "high_no_memory.zip)",
+    )
+    decider.add_argument(
         "--search",
         action="store_true",
         help="decide by searching the env's own reward over every z-up decision (a "
@@ -269,6 +276,7 @@ def _eval_high(args: argparse.Namespace) -> int:
     from sadem.agents.checkpoint import (
         load_low_level,
         require_level,
+        shipped_ablation,
         shipped_high_level,
         shipped_low_level,
     )
@@ -284,9 +292,15 @@ def _eval_high(args: argparse.Namespace) -> int:
         objects, layout = args.objects or "train", args.layout or "fixed"
         clouds = {}
     else:
-        if args.checkpoint is None and not shipped_high_level().is_file():
-            raise ValueError("no high-level agent is shipped in this install: give --checkpoint")
-        high = load_low_level(args.checkpoint or shipped_high_level())
+        checkpoint = args.checkpoint or shipped_high_level()
+        if args.ablation is not None:
+            checkpoint = shipped_ablation(args.ablation)
+        if not checkpoint.is_file():
+            raise ValueError(
+                f"no high-level agent is shipped in this install ({checkpoint.name}): give "
+                "--checkpoint"
+            )
+        high = load_low_level(checkpoint)
         require_level(high, "high")
         objects = args.objects or high.meta.trained_on.get("objects", "train")
         layout = args.layout or high.meta.trained_on.get("layout", "fixed")
