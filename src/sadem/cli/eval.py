@@ -292,14 +292,15 @@ def _eval_high(args: argparse.Namespace) -> int:
         objects, layout = args.objects or "train", args.layout or "fixed"
         clouds = {}
     else:
-        checkpoint = args.checkpoint or shipped_high_level()
-        if args.ablation is not None:
-            checkpoint = shipped_ablation(args.ablation)
-        if not checkpoint.is_file():
-            raise ValueError(
-                f"no high-level agent is shipped in this install ({checkpoint.name}): give "
-                "--checkpoint"
-            )
+        checkpoint = args.checkpoint
+        if checkpoint is None:  # a shipped agent
+            ablation = args.ablation
+            checkpoint = shipped_high_level() if ablation is None else shipped_ablation(ablation)
+            if not checkpoint.is_file():
+                raise ValueError(
+                    f"no high-level agent is shipped in this install ({checkpoint.name}): "
+                    "give --checkpoint"
+                )
         high = load_low_level(checkpoint)
         require_level(high, "high")
         objects = args.objects or high.meta.trained_on.get("objects", "train")
