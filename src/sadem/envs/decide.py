@@ -329,8 +329,8 @@ class DecideEnv(BinEnv):
         planned = Pose(np.r_[xy, rest_height(self._obj, rot)], mat_to_quat(rot))
         theta = yaw_of(upright_rotation(rot))
 
-        s_flip, src_flip = self._map_value("flip", xy, theta)
-        s_poke, src_poke = self._map_value("poke", xy, theta)
+        s_flip, src_flip = self._map_values("flip", xy[0], xy[1], theta)
+        s_poke, src_poke = self._map_values("poke", xy[0], xy[1], theta)
         s = float(self._success(s_flip, s_poke))
         suggested = self.suggested(action_type)
         d_ori = float(quaternion_distance(planned.quat, suggested.quat))
@@ -392,8 +392,8 @@ class DecideEnv(BinEnv):
             raise ValueError(f"yaws must be a non-empty finite array, got {yaws!r}")
         xy = self._obs["env_points"][: self.n_plane_points, :2].astype(np.float64)
         x, y, theta = xy[:, :1], xy[:, 1:], yaws[None, :]
-        s_flip = self._map_values("flip", x, y, theta)
-        s_poke = self._map_values("poke", x, y, theta)
+        s_flip = self._map_values("flip", x, y, theta)[0]
+        s_poke = self._map_values("poke", x, y, theta)[0]
         success = np.broadcast_to(self._success(s_flip, s_poke), (len(xy), len(yaws)))
         quats = np.stack(
             [np.cos(yaws / 2.0), np.zeros_like(yaws), np.zeros_like(yaws), np.sin(yaws / 2.0)], -1
@@ -445,19 +445,15 @@ class DecideEnv(BinEnv):
             )
         return success_rate_discrete(self.k_s, s_flip, s_poke, cfg.k_low, cfg.k_high)
 
-    def _map_value(self, strategy: str, xy: np.ndarray, theta: float) -> tuple[float, str]:
-        key = _nearest_map(self._maps, self._obj.name, strategy, self.k_s)
-        value = self._map_values(strategy, xy[0], xy[1], theta)
-        return float(value), "analytic" if key is None else "measured"
-
-    def _map_values(self, strategy: str, x, y, theta) -> np.ndarray:
-        """The object's ``strategy`` map (or the analytic stand-in) at broadcast targets."""
+    def _map_values(self, strategy: str, x, y, theta) -> tuple[np.ndarray, str]:
+        """The object's ``strategy`` map at broadcast targets, and its source:
+        ``"measured"``, or ``"analytic"`` for the stand-in of an object without one."""
         key = _nearest_map(self._maps, self._obj.name, strategy, self.k_s)
         if key is None:
-            return np.asarray(synthetic_success_probability(strategy, x, y, theta))
+            return np.asarray(synthetic_success_probability(strategy, x, y, theta)), "analytic"
         if key not in self._functions:
             self._functions[key] = SuccessFunction(self._maps[key])
-        return np.asarray(self._functions[key](x, y, theta))
+        return np.asarray(self._functions[key](x, y, theta)), "measured"
 
 
 def _load_maps(maps) -> tuple[dict[tuple[str, str, float], SuccessMap], str]:
@@ -518,4 +514,11 @@ class NormalizedDecisions(gym.ActionWrapper):
         a = np.asarray(action, dtype=np.float64).reshape(-1).copy()
         if a.shape == (5,):
             a[1:4] = math.pi * (np.clip(a[1:4], -1.0, 1.0) + 1.0)
+        return a.astype(np.float32)
+
+    @staticmethod
+    def normalize(action: np.ndarray) -> np.ndarray:
+        """The inverse of :meth:`action`: a Decide-v0 action ``(5,)`` in these units."""
+        a = np.asarray(action, dtype=np.float64).reshape(-1).copy()
+        a[1:4] = a[1:4] / math.pi - 1.0
         return a.astype(np.float32)

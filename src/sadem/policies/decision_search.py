@@ -20,7 +20,7 @@ import numpy as np
 
 from sadem.core.geometry import yaw_of
 from sadem.core.types import ACTION_TYPES
-from sadem.envs.decide import DecideEnv
+from sadem.envs.decide import DecideEnv, NormalizedDecisions
 
 __all__ = ["DecisionSearchPolicy"]
 
@@ -75,14 +75,8 @@ class DecisionSearchPolicy:
         else:  # every plan collides: the best of them
             t, i, j = (int(v) for v in np.unravel_index(order[0], table.reward.shape))
             action = self._action(i, float(yaws[j]), ACTION_TYPES[t])
-        return self._normalize(action) if self.normalized else action
+        return NormalizedDecisions.normalize(action) if self.normalized else action
 
     @staticmethod
     def _action(index: int, yaw: float, action_type: str) -> np.ndarray:
         return np.array([index, 0.0, 0.0, yaw, 1.0 if action_type == "flip" else -1.0], np.float32)
-
-    @staticmethod
-    def _normalize(action: np.ndarray) -> np.ndarray:
-        out = action.astype(np.float64).copy()
-        out[1:4] = out[1:4] / math.pi - 1.0
-        return out.astype(np.float32)
