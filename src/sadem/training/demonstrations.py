@@ -10,8 +10,8 @@ env's own reward), every one of them kept, in the actions' units of the trained 
 (:class:`~sadem.envs.decide.NormalizedDecisions`).
 
 A demonstration file (``.npz``) holds raw transitions of ``sadem/Manipulate-v0`` (or
-Decide-v0)
-(observations, actions, rewards, terminations) of the episodes that reached their target,
+Decide-v0): observations, actions, rewards, terminations of the episodes that reached
+their target,
 in the order they were played, plus what they were recorded with. It does not depend on
 the agent preset: a run plans the backbone's geometry of each transition when it loads
 the file (:func:`fill_buffer`), so one file serves every preset with the same cloud
