@@ -45,13 +45,20 @@
 # shipped low_single: single-margin's 40 000-step checkpoint).
 #
 #   bash scripts/train_low_level.sh single-margin|cuboid-margin|train-margin
+#
+# single-stiffness, cuboid-stiffness, train-stiffness: as SET-margin, with an agent that
+# observes the object's stiffness (preset cpu-object-stiffness: Manipulate-v0's softness
+# key conditions the critic; the demonstrations are recorded with it).
+#
+#   bash scripts/train_low_level.sh single-stiffness|cuboid-stiffness|train-stiffness
 set -euo pipefail
-set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin (SET: single, cuboid, train) [RUNS_DIR]}"
+set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin|SET-stiffness (SET: single, cuboid, train) [RUNS_DIR]}"
 runs="${2:-runs}"
 case "$set_name" in
-    *-demos|*-lookahead|*-search|*-margin)
+    *-demos|*-lookahead|*-search|*-margin|*-stiffness)
         objects="${set_name%-*}"
         extra=()
+        preset=cpu-object
         if [ "${set_name##*-}" = search ]; then
             run_dir="$runs/low_${objects}_search"
             demos="$runs/demos_${objects}_search.npz"
@@ -66,6 +73,13 @@ case "$set_name" in
             if [ "${set_name##*-}" = margin ]; then
                 extra=(--margin-weight 0.1)
             fi
+        elif [ "${set_name##*-}" = stiffness ]; then
+            run_dir="$runs/low_${objects}_stiffness"
+            demos="$runs/demos_${objects}_lookahead_stiffness.npz"
+            sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
+                --policy lookahead --observe-stiffness --no-progress
+            extra=(--margin-weight 0.1)
+            preset=cpu-object-stiffness
         else
             run_dir="$runs/low_${objects}_demos"
             demos="$runs/demos_${objects}.npz"
@@ -77,7 +91,7 @@ case "$set_name" in
         if [ -f "$run_dir/latest.json" ]; then
             exec sadem train low --resume "$run_dir" "${flags[@]}"
         fi
-        exec sadem train low --out "$run_dir" "${flags[@]}" --preset cpu-object \
+        exec sadem train low --out "$run_dir" "${flags[@]}" --preset "$preset" \
             --learning-rate 3e-4 --critic-updates-per-step 0.5 --demos "$demos" \
             --demo-ratio 0.5 --bc-weight 0.1 "${extra[@]}"
         ;;
@@ -86,7 +100,7 @@ case "$set_name" in
     single) objects=single; steps=500000; switch=127362 ;;
     cuboid) objects=cuboid; steps=1000000; switch=94193 ;;
     cuboid-from-single) objects=cuboid; steps=1000000; switch=0 ;;
-    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin (SET: single, cuboid, train)" >&2; exit 2 ;;
+    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin / SET-stiffness (SET: single, cuboid, train)" >&2; exit 2 ;;
 esac
 run_dir="$runs/low_${set_name//-/_}"
 common=(--preset cpu --objects "$objects" --stiffness mixed --action-type mixed

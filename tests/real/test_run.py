@@ -12,6 +12,7 @@ except ImportError as exc:  # the wheel, or the libusb-1.0 it links, is missing
 pytest.importorskip("mink")
 
 from sadem.cli import main
+from sadem.envs.manipulate import SOFTNESS
 from sadem.policies import ScriptedPolicy
 from sadem.priors.grasp import is_upright
 from sadem.real.cameras import Calibration, kinect_calibration, sim_calibration
@@ -19,6 +20,7 @@ from sadem.real.perception import perceive
 from sadem.real.run import RunConfig, TwinCell, press, run_episode, summarize
 from sadem.sim.objects import get_object
 from sadem.sim.rendering import RenderingUnavailable
+from sadem.sim.stiffness import softness
 from sadem.tasks.manipulate import TaskConfig
 
 
@@ -83,6 +85,36 @@ def test_an_episode_probes_decides_and_logs_every_step(cell, tmp_path):
     assert saved["action_type"] == "flip"
     summary = summarize([record])
     assert {"success_rate", "icp_error_mm", "icp_error_deg", "seconds_per_step"} <= set(summary)
+
+
+def test_a_policy_that_observes_the_stiffness_gets_the_presses_estimate(cell, tmp_path):
+    class Recording(ScriptedPolicy):
+        seen: list = []
+
+        def act(self, obs):
+            self.seen.append(obs)
+            return super().act(obs)
+
+    policy = Recording()
+    cfg = RunConfig(max_steps=1, observe_stiffness=True)
+    record = run_episode(
+        cell, cell.obj, policy, 5, np.random.default_rng(5), tmp_path, "soft", cfg=cfg
+    )
+    assert record.error is None and policy.seen
+    assert policy.seen[0][SOFTNESS][0] == pytest.approx(softness(record.k_s_estimate))
+    assert 0.0 < policy.seen[0][SOFTNESS][0] < 1.0  # a soft box
+    policy.seen.clear()
+    run_episode(
+        cell,
+        cell.obj,
+        policy,
+        6,
+        np.random.default_rng(6),
+        tmp_path,
+        "soft",
+        cfg=RunConfig(max_steps=1),
+    )
+    assert policy.seen and SOFTNESS not in policy.seen[0]
 
 
 def test_an_object_out_of_view_stops_the_episode_with_the_reason(cell, tmp_path):

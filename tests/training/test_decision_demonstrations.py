@@ -51,8 +51,10 @@ def test_every_searched_decision_is_kept_in_the_agents_units(decisions):
 
 
 def test_a_search_build_refuses_settings_decide_v0_does_not_have():
-    with pytest.raises(ValueError, match="no adhesive setting"):
+    with pytest.raises(ValueError, match="no adhesive or observe_stiffness setting"):
         replace(SEARCH, adhesive=True)
+    with pytest.raises(ValueError, match="observe_stiffness=True"):
+        replace(SEARCH, observe_stiffness=True)
     with pytest.raises(ValueError, match="action_type='poke'"):
         replace(SEARCH, action_type="poke")
 

@@ -72,13 +72,15 @@ class LowLevelCheckpoint(NamedTuple):
 
     def env_kwargs(self) -> dict[str, Any]:
         """The Manipulate-v0 arguments the agent's observation and action need: its
-        cloud sizes and its preset's action mode."""
+        cloud sizes, whether it observes the stiffness, and its preset's action mode."""
         from sadem.agents.config import get_preset
+        from sadem.envs.manipulate import SOFTNESS
 
         spaces = self.model.observation_space.spaces
         return {
             "n_object_points": int(spaces["object_points"].shape[0]),
             "n_env_points": int(spaces["env_points"].shape[0]),
+            "observe_stiffness": SOFTNESS in spaces,
             "action_mode": get_preset(self.meta.preset).action_mode,
         }
 

@@ -15,6 +15,7 @@ from sadem.agents.hybrid import (
     OBJECT_FRAME,
     ObservationSpec,
 )
+from sadem.envs.manipulate import SOFTNESS
 from sadem.nets.pointnet2 import CPU, MID, PAPER, PointNet2Config
 
 
@@ -120,6 +121,15 @@ CPU_OBJECT = AgentConfig(
     spec=replace(LOW_LEVEL_SPEC, frame=OBJECT_FRAME),
 )
 
+# cpu-object that also observes the object's stiffness (Manipulate-v0's "softness" key,
+# observe_stiffness=True), a condition of the critic as the action type is; the paper's
+# low level does not see it.
+CPU_OBJECT_STIFFNESS = replace(
+    CPU_OBJECT,
+    name="cpu-object-stiffness",
+    spec=replace(CPU_OBJECT.spec, conditions=(*CPU_OBJECT.spec.conditions, SOFTNESS)),
+)
+
 PRESETS: dict[str, AgentConfig] = {
     # HACman-sized backbone: for a GPU, or patience.
     "paper": AgentConfig(
@@ -178,6 +188,7 @@ PRESETS: dict[str, AgentConfig] = {
         action_mode="contact",
     ),
     "cpu-object": CPU_OBJECT,
+    "cpu-object-stiffness": CPU_OBJECT_STIFFNESS,
     # regress-cpu in cpu-object's frame and networks, the contact regressed relative to
     # the object (Manipulate-v0's "object-contact").
     "regress-object": replace(

@@ -61,6 +61,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "sadem train low --adhesive",
     )
     build.add_argument(
+        "--observe-stiffness",
+        action="store_true",
+        help="record the object's softness in the observations, for agents that observe "
+        "it (preset cpu-object-stiffness)",
+    )
+    build.add_argument(
         "--keep", choices=("success", "all"), default="success", help="which episodes to keep"
     )
     build.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -85,6 +91,7 @@ def _build(args: argparse.Namespace) -> int:
         keep=args.keep,
         keep_search=args.keep_search,
         adhesive=args.adhesive,
+        observe_stiffness=args.observe_stiffness,
     )
     demos = build_demonstrations(args.out, config, progress=not args.no_progress)
     print(

@@ -131,8 +131,8 @@ def _policy(args: argparse.Namespace):
             "contact positions; the real pipeline runs per-point agents"
         )
     kwargs = checkpoint.env_kwargs()
-    sizes = (kwargs["n_object_points"], kwargs["n_env_points"])
-    return checkpoint_policy(checkpoint.model), sizes, str(checkpoint.path)
+    observed = {k: kwargs[k] for k in ("n_object_points", "n_env_points", "observe_stiffness")}
+    return checkpoint_policy(checkpoint.model), observed, str(checkpoint.path)
 
 
 def _cell(args: argparse.Namespace, obj):
@@ -180,12 +180,12 @@ def _run(args: argparse.Namespace) -> int:
     if args.clouds not in CLOUDS:
         raise ValueError(f"--clouds must be one of {list(CLOUDS)}, got {args.clouds!r}")
     obj = get_object(args.object)
-    policy, sizes, source = _policy(args)
+    policy, observed, source = _policy(args)
     cfg = RunConfig(
         max_steps=1 if args.dry_run else args.max_steps, film=args.film, observe=args.observe
     )
-    if sizes is not None:
-        cfg = dataclasses.replace(cfg, n_object_points=sizes[0], n_env_points=sizes[1])
+    if observed is not None:
+        cfg = dataclasses.replace(cfg, **observed)
     cell = _cell(args, obj)
     log = (lambda line: None) if args.json else (lambda line: tqdm.write(line, file=sys.stderr))
     if not args.json:

@@ -25,6 +25,7 @@ AGENT_FLAGS = (
     "margin_weight",
     "margin",
     "bootstrap",
+    "condition_actor",
 )
 
 
@@ -53,7 +54,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "given explicitly; SIGINT / SIGTERM stop it with a checkpoint.",
     )
     low.add_argument(
-        "--preset", default=None, help="cpu | cpu-object | paper (new runs; default cpu)"
+        "--preset",
+        default=None,
+        help="cpu | cpu-object | cpu-object-stiffness | mid-object | paper (new runs; default cpu)",
     )
     _run_flags(low)
     low.set_defaults(func=_train, level="low")
@@ -175,6 +178,14 @@ def _run_flags(low: argparse.ArgumentParser) -> None:
         choices=("softmax", "greedy"),
         help="next-state value of Eq. 4's target: the softmax expectation (the paper's) or "
         "the best point's (new runs only)",
+    )
+    low.add_argument(
+        "--condition-actor",
+        action="store_const",
+        const=True,
+        default=None,
+        help="feed the conditions (action type, and the softness where the preset observes "
+        "it) to the actor as well as the critic (new runs only)",
     )
     low.add_argument(
         "--adhesive",

@@ -19,6 +19,7 @@ from sadem.sim.perception import MeshSurfaceSource, PointCloudSource, SurfaceSam
 from sadem.sim.primitive import PrimitiveConfig, PrimitiveResult, execute
 from sadem.sim.rendering import close_renderer, open_renderer
 from sadem.sim.scene import Scene, SceneConfig
+from sadem.sim.stiffness import softness
 from sadem.tasks.manipulate import (
     Pose,
     TaskConfig,
@@ -30,6 +31,8 @@ from sadem.tasks.manipulate import (
 
 N_DISTANCE_POINTS = 256
 ACTION_MODES = ("point", "contact", "object-contact")
+SOFTNESS = "softness"
+"""The observation key of the object's stiffness (``observe_stiffness=True``)."""
 CONTACT_MODES = ("contact", "object-contact")
 # A contact action's position in [-1, 1]^3 spans the bin: x, y in +-0.3 m, z in [0, 0.3] m.
 CONTACT_SCALE = np.array([0.3, 0.3, 0.15])
@@ -79,6 +82,10 @@ class ManipulateEnv(BinEnv):
     * ``env_points`` ``(N_e, 3)`` float32: floor and panel points.
     * ``env_labels`` ``(N_e,)`` float32: 0.0 plane (floor), 1.0 wall (panel).
     * ``action_type`` ``Discrete(2)``: 0 poke, 1 flip (the high-level decision).
+    * ``softness`` ``(1,)`` float32, only with ``observe_stiffness``: the object's
+      stiffness as :func:`~sadem.sim.stiffness.softness` maps it, 0 for rigid objects,
+      0.2-0.5 for the soft range (k_s 160-40 N/m); what the high level's presses
+      estimate, handed to the low level with its decision.
 
     ## Action
     ``action_mode="point"`` (SA-DEM's): ``Box((4,), float32)``: ``a[0]`` the index of the
@@ -135,6 +142,8 @@ class ManipulateEnv(BinEnv):
       (regress a contact position in the bin; the "regress contact motion" baseline) or
       ``object-contact`` (the same, relative to the object).
     * ``adhesive``: the successive-adhesive baseline (no return between steps).
+    * ``observe_stiffness``: add the ``softness`` key to the observation (False: the
+      paper's low-level observation).
     * ``max_steps``: episode length (10).
     * ``render_mode``: ``None``, ``"rgb_array"`` (frames from the overview camera) or
       ``"human"`` (MuJoCo's interactive viewer, updated during every motion; needs a
@@ -163,6 +172,7 @@ class ManipulateEnv(BinEnv):
         n_object_points: int = 256,
         n_env_points: int = 256,
         adhesive: bool = False,
+        observe_stiffness: bool = False,
         max_steps: int = 10,
         render_mode: str | None = None,
         source: PointCloudSource | None = None,
@@ -194,16 +204,18 @@ class ManipulateEnv(BinEnv):
         self.n_env_points = self.source.n_env_points
 
         n_o, n_e = self.n_object_points, self.n_env_points
-        self.observation_space = spaces.Dict(
-            {
-                "object_points": spaces.Box(-WORLD_BOUND, WORLD_BOUND, (n_o, 3), np.float32),
-                "object_normals": spaces.Box(-1.0, 1.0, (n_o, 3), np.float32),
-                "goal_flow": spaces.Box(-2 * WORLD_BOUND, 2 * WORLD_BOUND, (n_o, 3), np.float32),
-                "env_points": spaces.Box(-WORLD_BOUND, WORLD_BOUND, (n_e, 3), np.float32),
-                "env_labels": spaces.Box(0.0, 1.0, (n_e,), np.float32),
-                "action_type": spaces.Discrete(2),
-            }
-        )
+        observed = {
+            "object_points": spaces.Box(-WORLD_BOUND, WORLD_BOUND, (n_o, 3), np.float32),
+            "object_normals": spaces.Box(-1.0, 1.0, (n_o, 3), np.float32),
+            "goal_flow": spaces.Box(-2 * WORLD_BOUND, 2 * WORLD_BOUND, (n_o, 3), np.float32),
+            "env_points": spaces.Box(-WORLD_BOUND, WORLD_BOUND, (n_e, 3), np.float32),
+            "env_labels": spaces.Box(0.0, 1.0, (n_e,), np.float32),
+            "action_type": spaces.Discrete(2),
+        }
+        self.observe_stiffness = bool(observe_stiffness)
+        if self.observe_stiffness:
+            observed[SOFTNESS] = spaces.Box(0.0, 1.0, (1,), np.float32)
+        self.observation_space = spaces.Dict(observed)
         check_choice("action_mode", action_mode, ACTION_MODES)
         self.action_mode = action_mode
         self.action_space = spaces.Box(
@@ -411,7 +423,7 @@ class ManipulateEnv(BinEnv):
         goal = self._points_local[idx] @ self.target.rot.T + self.target.pos
         self._obs_points, self._obs_normals = points, normals
         b = WORLD_BOUND
-        return {
+        obs = {
             "object_points": np.clip(points, -b, b).astype(np.float32),
             "object_normals": normals.astype(np.float32),
             "goal_flow": np.clip(goal - points, -2 * b, 2 * b).astype(np.float32),
@@ -419,6 +431,9 @@ class ManipulateEnv(BinEnv):
             "env_labels": self._env_labels.copy(),
             "action_type": ACTION_TYPES.index(self.action_type),
         }
+        if self.observe_stiffness:
+            obs[SOFTNESS] = np.array([softness(self.k_s)], np.float32)
+        return obs
 
     def _info(
         self,

@@ -48,7 +48,7 @@ class EpisodeRow:
 @dataclass(frozen=True)
 class DemoConfig:
     """What the demo runs: ``episodes`` scenes from ``seed`` of the ``objects`` set, with
-    clouds of the sizes the policy was trained on.
+    the observation the policy was trained on (cloud sizes, action mode, stiffness).
 
     ``stiffness``: ``alternate`` (rigid, soft, rigid, ...), ``rigid`` or ``soft``;
     ``action_type``: ``by-stiffness`` (rigid objects poked, soft ones flipped: the split
@@ -64,6 +64,7 @@ class DemoConfig:
     action_type: str = "by-stiffness"
     layout: str = "fixed"
     action_mode: str = "point"
+    observe_stiffness: bool = False
     video: VideoConfig = VideoConfig()
 
     def __post_init__(self) -> None:
@@ -106,6 +107,7 @@ def run_demo(
         action_mode=cfg.action_mode,
         n_object_points=cfg.n_object_points,
         n_env_points=cfg.n_env_points,
+        observe_stiffness=cfg.observe_stiffness,
     ).unwrapped
     recorder, no_video = None, None
     rows = []

@@ -61,6 +61,7 @@ from sadem.core.geometry import Pose, mat_to_quat
 from sadem.core.io import atomic_path, atomic_write_text
 from sadem.core.types import ACTION_TYPES, check_choice
 from sadem.envs.base import WORLD_BOUND
+from sadem.envs.manipulate import SOFTNESS
 from sadem.policies.base import Policy
 from sadem.priors.poses import stable_poses
 from sadem.real.cameras import KINECT_NOISE, Calibration, CameraRig, SimRig
@@ -96,7 +97,13 @@ from sadem.sim.probing import (
 )
 from sadem.sim.rendering import close_renderer, open_renderer
 from sadem.sim.scene import Panel, SceneConfig, sample_layout
-from sadem.sim.stiffness import MAX_STRAIN, StiffnessRange, compression, torque_correction
+from sadem.sim.stiffness import (
+    MAX_STRAIN,
+    StiffnessRange,
+    compression,
+    softness,
+    torque_correction,
+)
 from sadem.tasks.decide import suggested_pose
 from sadem.tasks.manipulate import TaskConfig, is_success, mean_distance, sample_initial
 
@@ -138,7 +145,9 @@ class RunConfig:
     (:data:`TWIN_PUSH`); ``observe``: the object points the policy gets, ``model`` (the
     object model's visible samples at the ICP pose: the agents were trained on mesh
     samples, and the fused points cost the shipped agent most of its success, see the
-    README) or ``fused`` (the capture's own points).
+    README) or ``fused`` (the capture's own points); ``observe_stiffness``: the policy
+    also observes the object's ``softness``, from the presses' estimate of ``k_s``
+    (an agent trained with Manipulate-v0's ``observe_stiffness``).
     """
 
     max_steps: int = 10
@@ -151,6 +160,7 @@ class RunConfig:
     locate_yaws: int = 12
     relocate_fitness: float = 0.9
     observe: str = "model"
+    observe_stiffness: bool = False
     film: bool = False
     film_every: int = 10
     task: TaskConfig = TaskConfig()
@@ -398,12 +408,14 @@ def _observation(
     env_points: np.ndarray,
     env_labels: np.ndarray,
     action_type: str,
+    k_s: float | None = None,
 ) -> dict[str, np.ndarray | int]:
     """``Manipulate-v0``'s observation: the goal flow of each point is that of its
-    surface sample ``samples.points[idx]`` moved to ``target``."""
+    surface sample ``samples.points[idx]`` moved to ``target``; with ``k_s``, also the
+    ``softness`` key of ``observe_stiffness``."""
     goal = samples.points[idx] @ target.rot.T + target.pos
     b = WORLD_BOUND
-    return {
+    obs: dict[str, np.ndarray | int] = {
         "object_points": np.clip(points, -b, b).astype(np.float32),
         "object_normals": normals.astype(np.float32),
         "goal_flow": np.clip(goal - points, -2 * b, 2 * b).astype(np.float32),
@@ -411,6 +423,9 @@ def _observation(
         "env_labels": env_labels.astype(np.float32),
         "action_type": ACTION_TYPES.index(action_type),
     }
+    if k_s is not None:
+        obs[SOFTNESS] = np.array([softness(k_s)], np.float32)
+    return obs
 
 
 def _decide(
@@ -608,7 +623,15 @@ def run_episode(
         for step in range(cfg.max_steps):
             s0 = time.perf_counter()
             obs = _observation(
-                samples, idx, points, normals, target, env_points, env_labels, action_type
+                samples,
+                idx,
+                points,
+                normals,
+                target,
+                env_points,
+                env_labels,
+                action_type,
+                k_est if cfg.observe_stiffness else None,
             )
             if is_success(mean_distance(samples.points, pose, target), pose, cfg.task):
                 record.estimated_success = True

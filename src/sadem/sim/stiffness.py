@@ -112,6 +112,20 @@ class StiffnessRange:
         return float(np.exp(rng.uniform(np.log(self.k_low), np.log(self.k_high))))
 
 
+SOFTNESS_K_REF = 40.0
+"""k_s (N/m) at which :func:`softness` is 0.5: the softest stiffness of the default range."""
+
+
+def softness(k_s: float) -> float:
+    """The stiffness as an observation: ``k_ref / (k_ref + k_s)`` with ``k_ref`` =
+    :data:`SOFTNESS_K_REF`, in [0, 1) for any ``k_s > 0``: 0 for rigid objects
+    (``k_s = inf``), 0.5 at 40 N/m, 0.2 at 160 N/m. It grows with the compliance
+    ``1 / k_s``, on which the surviving torque depends (:func:`arm_factor`)."""
+    if not k_s > 0.0:
+        raise ValueError(f"stiffness coefficient must be > 0, got {k_s}")
+    return 0.0 if np.isinf(k_s) else SOFTNESS_K_REF / (SOFTNESS_K_REF + k_s)
+
+
 def compression(force_norm: np.ndarray | float, k_s: float) -> np.ndarray:
     """Compression ``delta = |F| / k_s`` of the object under a contact force, in metres.
 

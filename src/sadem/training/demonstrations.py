@@ -44,7 +44,7 @@ from tqdm.auto import tqdm
 from sadem.core.io import atomic_path, open_npz
 from sadem.core.types import ACTION_TYPES
 from sadem.envs.decide import NormalizedDecisions
-from sadem.envs.manipulate import CONTACT_MODES, contact_action
+from sadem.envs.manipulate import CONTACT_MODES, SOFTNESS, contact_action
 from sadem.policies.base import Policy
 from sadem.policies.decision_search import DecisionSearchPolicy
 from sadem.policies.lookahead import LookaheadPolicy, Transition
@@ -85,6 +85,9 @@ class DemonstrationConfig:
     """Lookahead only: also keep the first step of every rollout of its search."""
     adhesive: bool = False
     """Recorded in the successive-adhesive env (no return between steps)."""
+    observe_stiffness: bool = False
+    """Manipulate-v0 only: the observations hold the object's ``softness`` too (for agents
+    that observe it, e.g. the ``cpu-object-stiffness`` preset)."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -97,10 +100,13 @@ class DemonstrationConfig:
             )
         if self.keep_search and self.policy != "lookahead":
             raise ValueError(f"keep_search needs the lookahead demonstrator, not {self.policy!r}")
-        if self.policy == DECISIONS and (self.adhesive or self.action_type != "mixed"):
+        if self.policy == DECISIONS and (
+            self.adhesive or self.observe_stiffness or self.action_type != "mixed"
+        ):
             raise ValueError(
-                "the decision search records Decide-v0, which has no adhesive setting and "
-                f"chooses the action type itself; got adhesive={self.adhesive}, "
+                "the decision search records Decide-v0, which has no adhesive or "
+                "observe_stiffness setting and chooses the action type itself; got "
+                f"adhesive={self.adhesive}, observe_stiffness={self.observe_stiffness}, "
                 f"action_type={self.action_type!r}"
             )
 
@@ -340,6 +346,7 @@ def _make_env(config: DemonstrationConfig) -> gym.Env:
         n_object_points=config.n_object_points,
         n_env_points=config.n_env_points,
         adhesive=config.adhesive,
+        observe_stiffness=config.observe_stiffness,
     )
 
 
@@ -351,7 +358,12 @@ def fill_buffer(buffer: Any, demos: Transitions) -> None:
         raise ValueError(f"transitions fill a buffer of one env, got n_envs={buffer.n_envs}")
     spaces = buffer.observation_space.spaces
     for key, space in spaces.items():
-        shape = demos.obs[key].shape[1:] if key in demos.obs else None
+        if key not in demos.obs:
+            hint = " (build them with --observe-stiffness)" if key == SOFTNESS else ""
+            raise ValueError(
+                f"demonstrations have no {key!r} observation, the agent observes it{hint}"
+            )
+        shape = demos.obs[key].shape[1:]
         if shape != space.shape:
             raise ValueError(
                 f"demonstrations have {key!r} of shape {shape}, the agent expects {space.shape} "

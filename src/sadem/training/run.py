@@ -28,6 +28,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from sadem.agents.config import AgentConfig
 from sadem.core.types import check_choice
+from sadem.envs.manipulate import SOFTNESS
 from sadem.evaluation.rollout import Record, decision_record
 
 MANIPULATE = "sadem/Manipulate-v0"
@@ -115,6 +116,7 @@ def _manipulate(run: RunConfig, agent: AgentConfig) -> gym.Env:
         n_env_points=agent.n_env_points,
         action_mode=agent.action_mode,
         adhesive=run.adhesive,
+        observe_stiffness=SOFTNESS in agent.spec.conditions,
     )
 
 
