@@ -130,6 +130,8 @@ def make_regress_model(config: Any, env: Any, **kwargs: Any) -> ContactTD3:
     ``algorithm`` is ``"td3"``: the same backbone, learning rate, batch, warm-up, update
     ratio and demonstration recipe as the hybrid agent (critic updates per step as
     gradient steps, the actor at its ratio)."""
+    if config.n_step != 1:
+        raise ValueError(f"n_step {config.n_step} applies to the per-point agent's buffer")
     if config.margin_weight > 0.0:
         raise ValueError(
             f"margin_weight {config.margin_weight} applies to the per-point agent; the "

@@ -123,7 +123,8 @@ class HybridSamples(NamedTuple):
     next_observations: dict[str, th.Tensor]
     next_geometry: dict[str, th.Tensor]
     dones: th.Tensor  # (B, 1), 0 where the episode was only truncated
-    rewards: th.Tensor  # (B, 1)
+    rewards: th.Tensor  # (B, 1): the discounted sum of the window's rewards
+    discounts: th.Tensor  # (B, 1): gamma ** (the window's length), the bootstrap's weight
 
 
 class HybridReplayBuffer(DictReplayBuffer):
@@ -133,6 +134,13 @@ class HybridReplayBuffer(DictReplayBuffer):
     and sampled. Clouds are stored as float16, indices as uint8 (scenes of <= 256 points),
     int16 (<= 32768) or int32: about 9 kB a transition at 128 + 128 points, against
     18.5 kB with float32 clouds and int16 indices.
+
+    With ``n_step`` > 1 a sample is an n-step window (as in DQfD and Rainbow): from the
+    drawn transition on, up to ``n_step`` transitions of the same episode, ending early at
+    the episode's end or at the newest transition stored; its reward is their
+    ``gamma``-discounted sum, its next observation and termination the window's last,
+    its discount ``gamma ** length``. Transitions are stored one by one, so the buffer's
+    files do not depend on ``n_step``.
     """
 
     def __init__(
@@ -146,7 +154,11 @@ class HybridReplayBuffer(DictReplayBuffer):
         handle_timeout_termination: bool = True,
         spec: dict | None = None,
         backbone: dict | str = "cpu",
+        n_step: int = 1,
+        gamma: float = 0.99,
     ) -> None:
+        if n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {n_step}")
         super().__init__(
             buffer_size,
             observation_space,
@@ -158,6 +170,8 @@ class HybridReplayBuffer(DictReplayBuffer):
         )
         self.layout = cloud_layout(resolve_spec(spec), observation_space)
         self.backbone = resolve_backbone(backbone)
+        self.n_step = int(n_step)
+        self.gamma = float(gamma)
         # Clouds (positions, per-point features, labels) in float16: about 0.25 mm at
         # 0.5 m and 5e-4 on a unit normal, far below what the agents resolve, for half
         # the memory of the largest arrays (the buffer is pickled at every checkpoint).
@@ -286,16 +300,50 @@ class HybridReplayBuffer(DictReplayBuffer):
                 for k, v in arrays.items()
             }
 
-        dones = self.dones[batch_inds, env_inds] * (1 - self.timeouts[batch_inds, env_inds])
+        last, rewards, discounts = self._windows(batch_inds, env_inds)
+
+        def take_last(arrays: dict[str, np.ndarray], dtype: Any = None) -> dict[str, th.Tensor]:
+            rows = {k: v[last, env_inds] for k, v in arrays.items()}
+            if dtype is None:
+                return {k: self.to_torch(v) for k, v in rows.items()}
+            return {k: th.as_tensor(v.astype(dtype), device=self.device) for k, v in rows.items()}
+
+        dones = self.dones[last, env_inds] * (1 - self.timeouts[last, env_inds])
         return HybridSamples(
             observations=take(self.observations),
             geometry=take_int(self.geometry),
             actions=self.to_torch(self.actions[batch_inds, env_inds]),
-            next_observations=take(self.next_observations),
-            next_geometry=take_int(self.next_geometry),
+            next_observations=take_last(self.next_observations),
+            next_geometry=take_last(self.next_geometry, np.int64),
             dones=self.to_torch(dones).reshape(-1, 1),
-            rewards=self.to_torch(self.rewards[batch_inds, env_inds].reshape(-1, 1)),
+            rewards=self.to_torch(rewards.reshape(-1, 1)),
+            discounts=self.to_torch(discounts.reshape(-1, 1)),
         )
+
+    def _windows(
+        self, batch_inds: np.ndarray, env_inds: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each sample's n-step window (class docstring): the index of its last
+        transition, its discounted reward sum and ``gamma ** length``."""
+        size = self.buffer_size
+        # Transitions from each drawn one up to the newest are consecutive in time.
+        if self.full:
+            stored = (self.pos - batch_inds) % size
+            stored[stored == 0] = size
+        else:
+            stored = self.pos - batch_inds
+        last = batch_inds.copy()
+        rewards = np.zeros(len(batch_inds), np.float32)
+        discounts = np.ones(len(batch_inds), np.float32)
+        live = np.ones(len(batch_inds), bool)
+        for k in range(self.n_step):
+            live &= k < stored
+            index = (batch_inds + k) % size
+            rewards += np.where(live, discounts * self.rewards[index, env_inds], 0.0)
+            last = np.where(live, index, last)
+            discounts = np.where(live, discounts * self.gamma, discounts)
+            live &= self.dones[index, env_inds] == 0  # the episode ended here
+        return last, rewards, discounts
 
 
 class HybridPolicy(BasePolicy):
@@ -523,6 +571,8 @@ class HybridTD3(DemonstrationBatches, TD3):
     :param margin: that margin, in the units of Q (the reward's: metres of distance).
     :param margin_radius: points this close to the demonstrated one (m, in the
         observation's frame) are not pushed below it.
+    :param n_step: length of the return windows of Eq. 4's target (1: the paper's
+        one-step target; see :class:`HybridReplayBuffer`).
     """
 
     policy_aliases = {"HybridPolicy": HybridPolicy}  # noqa: RUF012 (SB3's class attribute)
@@ -551,6 +601,7 @@ class HybridTD3(DemonstrationBatches, TD3):
         margin: float = 0.05,
         margin_radius: float = 0.01,
         bootstrap: str = "softmax",
+        n_step: int = 1,
         train_freq: int | tuple[int, str] = 1,
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
@@ -603,7 +654,10 @@ class HybridTD3(DemonstrationBatches, TD3):
             )
         if bootstrap not in BOOTSTRAPS:
             raise ValueError(f"unknown bootstrap {bootstrap!r}; use one of {list(BOOTSTRAPS)}")
+        if n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {n_step}")
         self.bootstrap = bootstrap
+        self.n_step = n_step
         self.demo_ratio = demo_ratio
         self.bc_weight = bc_weight
         self.margin_weight = margin_weight
@@ -620,6 +674,8 @@ class HybridTD3(DemonstrationBatches, TD3):
         self.replay_buffer_kwargs = {
             "spec": asdict(resolve_spec(kwargs.get("spec"))),
             "backbone": asdict(resolve_backbone(kwargs.get("backbone", "cpu"))),
+            "n_step": self.n_step,
+            "gamma": self.gamma,
         }
         super()._setup_model()
 
@@ -716,7 +772,9 @@ class HybridTD3(DemonstrationBatches, TD3):
         """Eq. 4: squared Bellman error of both critics at the taken point.
 
         y = r + gamma * E_{p_i ~ softmax(lambda q')}[q'_i], with q'_i the min of the twin
-        target critics at the target actor's (smoothed) parameters of every point.
+        target critics at the target actor's (smoothed) parameters of every point; with
+        ``n_step`` > 1, r is the window's discounted reward sum and gamma its
+        ``gamma ** length`` (:class:`HybridReplayBuffer`).
         """
         lam = self.policy.softmax_lambda
         with th.no_grad():
@@ -727,7 +785,8 @@ class HybridTD3(DemonstrationBatches, TD3):
             next_params = clip_params(next_params + noise, self.policy.param_kind)
             next_q = self.critic_target(next_obs, next_params).min(dim=0).values  # (B, M)
             next_value = BOOTSTRAPS[self.bootstrap](next_q, lam, next_obs.mask)
-            target = batch.rewards + (1 - batch.dones) * self.gamma * next_value.unsqueeze(-1)
+            bootstrap = (1 - batch.dones) * batch.discounts * next_value.unsqueeze(-1)
+            target = batch.rewards + bootstrap
         index = batch.actions[:, :1].round().long()  # (B, 1)
         params = batch.actions[:, None, 1:]  # (B, 1, P)
         q = self.critic(obs, params, index=index)[:, :, 0]  # (n_critics, B)

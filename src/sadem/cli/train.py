@@ -26,6 +26,7 @@ AGENT_FLAGS = (
     "margin",
     "bootstrap",
     "condition_actor",
+    "n_step",
 )
 
 
@@ -178,6 +179,13 @@ def _run_flags(low: argparse.ArgumentParser) -> None:
         choices=("softmax", "greedy"),
         help="next-state value of Eq. 4's target: the softmax expectation (the paper's) or "
         "the best point's (new runs only)",
+    )
+    low.add_argument(
+        "--n-step",
+        type=positive_int,
+        default=None,
+        help="length of the return windows of the critic's target (default 1, the "
+        "paper's; new runs only)",
     )
     low.add_argument(
         "--condition-actor",
