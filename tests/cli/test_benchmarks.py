@@ -81,3 +81,12 @@ def test_critic_capacity_reports_every_backbone_and_head(tiny_run, target):
     assert all(("val_r2_gain" in r) == (target == "reward") for r in result["rows"])
     wide = result["rows"][2]["parameters"]
     assert wide > result["rows"][0]["parameters"]
+
+
+def test_replay_sampling_windows_hold_whole_episodes_at_most():
+    bench = load_script("replay_sampling")
+    buffer = bench.filled(n_step=5, points=8, transitions=40)
+    samples = buffer._get_samples(np.arange(40))
+    # Episodes of 10 steps: a window never crosses an episode's end.
+    lengths = np.round(np.log(samples.discounts[:, 0].numpy()) / np.log(buffer.gamma))
+    np.testing.assert_array_equal(lengths, [min(5, 10 - t % 10) for t in range(40)])
