@@ -89,6 +89,13 @@ def _greedy_value(q: th.Tensor, lam: float, mask: th.Tensor | None) -> th.Tensor
 
 
 BOOTSTRAPS = {"softmax": expected_q, "greedy": _greedy_value}
+SELECTIONS = {
+    "q1": lambda q: q[0],
+    "min": lambda q: q.min(dim=0).values,
+    "mean": lambda q: q.mean(dim=0),
+}
+"""The greedy policy's point scores from the twin critics' ``(n_critics, B, M)``, by name
+(:attr:`HybridPolicy.selection`)."""
 """The next state's value in Eq. 4's target, by name (``HybridTD3(bootstrap=...)``)."""
 
 
@@ -364,6 +371,11 @@ class HybridPolicy(BasePolicy):
 
     actor: ActorMap
     critic: CriticMap
+    selection: str = "q1"
+    """How the greedy policy (``deterministic=True``) scores the points: ``q1`` (the first
+    critic, the paper's), ``min`` (the min of the twin critics, Eq. 4's pessimism) or
+    ``mean``. An evaluation setting (``sadem eval low --selection``), not saved; training
+    draws from softmax(lambda Q1) whatever it is."""
 
     def __init__(
         self,
@@ -484,7 +496,11 @@ class HybridPolicy(BasePolicy):
         noise_std: float = 0.0,
     ) -> th.Tensor:
         """Actions ``(B, 1 + P)``: chosen point index (as a float) and its parameters."""
-        params, q = self.point_scores(batch)
+        if deterministic and self.selection != "q1":
+            params = self.actor(batch)
+            q = SELECTIONS[self.selection](self.critic(batch, params))
+        else:
+            params, q = self.point_scores(batch)
         idx = select_points(q, self.softmax_lambda, batch.mask, deterministic, epsilon)
         chosen = params[th.arange(params.shape[0], device=params.device), idx]
         if noise_std > 0:

@@ -57,6 +57,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "simulated cameras, fused and segmented, indexed through ICP tracking) | twin-model "
         "(the twin's env cloud and ICP pose, the object model's samples at that pose)",
     )
+    low.add_argument(
+        "--selection",
+        choices=("q1", "min", "mean"),
+        default="q1",
+        help="a per-point agent's greedy point scores: its first critic (the paper's), the "
+        "min or the mean of its twin critics",
+    )
     low.add_argument("--json", action="store_true", help="print one JSON object")
     low.add_argument("--env", default=None, help=argparse.SUPPRESS)
     low.set_defaults(func=_eval_low)
@@ -171,6 +178,8 @@ def _eval_low(args: argparse.Namespace) -> int:
             f"--baseline lookahead searches in the simulator's own scene; it takes --clouds "
             f"mesh, got --clouds {args.clouds}"
         )
+    if args.baseline is not None and args.selection != "q1":
+        raise ValueError(f"--selection applies to a trained agent, not --baseline {args.baseline}")
     if args.baseline is not None:
         policy = (
             None if args.baseline == "lookahead" else reference_policy(args.baseline, args.seed)
@@ -186,6 +195,13 @@ def _eval_low(args: argparse.Namespace) -> int:
             )
         checkpoint = load_low_level(path, args.preset)
         require_level(checkpoint, "low")
+        if args.selection != "q1":
+            if not hasattr(checkpoint.model.policy, "point_scores"):
+                raise ValueError(
+                    f"--selection {args.selection} scores points; checkpoint {path} "
+                    f"(preset {checkpoint.meta.preset!r}) regresses contacts"
+                )
+            checkpoint.model.policy.selection = args.selection
         policy = CheckpointPolicy(checkpoint.model)
         space = checkpoint.model.observation_space
         agent = get_preset(
@@ -223,6 +239,8 @@ def _eval_low(args: argparse.Namespace) -> int:
             twin.close()
         env.close()
     result.update(policy=source, **scene, adhesive=adhesive, seed=args.seed, clouds=args.clouds)
+    if args.baseline is None:
+        result["selection"] = args.selection
     if twin is not None:
         result.update(_tracking(twin))
     if args.out is not None:
