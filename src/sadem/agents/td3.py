@@ -89,6 +89,8 @@ def _greedy_value(q: th.Tensor, lam: float, mask: th.Tensor | None) -> th.Tensor
 
 
 BOOTSTRAPS = {"softmax": expected_q, "greedy": _greedy_value}
+"""The next state's value in Eq. 4's target, by name (``HybridTD3(bootstrap=...)``)."""
+
 SELECTIONS = {
     "q1": lambda q: q[0],
     "min": lambda q: q.min(dim=0).values,
@@ -96,7 +98,6 @@ SELECTIONS = {
 }
 """The greedy policy's point scores from the twin critics' ``(n_critics, B, M)``, by name
 (:attr:`HybridPolicy.selection`)."""
-"""The next state's value in Eq. 4's target, by name (``HybridTD3(bootstrap=...)``)."""
 
 
 def concat_samples(first: Any, second: Any) -> Any:

@@ -84,8 +84,8 @@ class ManipulateEnv(BinEnv):
     * ``action_type`` ``Discrete(2)``: 0 poke, 1 flip (the high-level decision).
     * ``softness`` ``(1,)`` float32, only with ``observe_stiffness``: the object's
       stiffness as :func:`~sadem.sim.stiffness.softness` maps it, 0 for rigid objects,
-      0.2-0.5 for the soft range (k_s 160-40 N/m); what the high level's presses
-      estimate, handed to the low level with its decision.
+      0.2-0.5 for the soft range (k_s 160-40 N/m), from the scene's k_s (on the robot,
+      :mod:`sadem.real.run` gives the presses' estimate instead).
 
     ## Action
     ``action_mode="point"`` (SA-DEM's): ``Box((4,), float32)``: ``a[0]`` the index of the
