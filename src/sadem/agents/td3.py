@@ -298,31 +298,24 @@ class HybridReplayBuffer(DictReplayBuffer):
         self, batch_inds: np.ndarray, env: Any = None
     ) -> HybridSamples:
         env_inds = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        last, rewards, discounts = self._windows(batch_inds, env_inds)
 
-        def take(arrays: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
-            return {k: self.to_torch(v[batch_inds, env_inds]) for k, v in arrays.items()}
+        def take(arrays: dict[str, np.ndarray], rows: np.ndarray) -> dict[str, th.Tensor]:
+            return {k: self.to_torch(v[rows, env_inds]) for k, v in arrays.items()}
 
-        def take_int(arrays: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
+        def take_int(arrays: dict[str, np.ndarray], rows: np.ndarray) -> dict[str, th.Tensor]:
             return {
-                k: th.as_tensor(v[batch_inds, env_inds].astype(np.int64), device=self.device)
+                k: th.as_tensor(v[rows, env_inds].astype(np.int64), device=self.device)
                 for k, v in arrays.items()
             }
 
-        last, rewards, discounts = self._windows(batch_inds, env_inds)
-
-        def take_last(arrays: dict[str, np.ndarray], dtype: Any = None) -> dict[str, th.Tensor]:
-            rows = {k: v[last, env_inds] for k, v in arrays.items()}
-            if dtype is None:
-                return {k: self.to_torch(v) for k, v in rows.items()}
-            return {k: th.as_tensor(v.astype(dtype), device=self.device) for k, v in rows.items()}
-
         dones = self.dones[last, env_inds] * (1 - self.timeouts[last, env_inds])
         return HybridSamples(
-            observations=take(self.observations),
-            geometry=take_int(self.geometry),
+            observations=take(self.observations, batch_inds),
+            geometry=take_int(self.geometry, batch_inds),
             actions=self.to_torch(self.actions[batch_inds, env_inds]),
-            next_observations=take_last(self.next_observations),
-            next_geometry=take_last(self.next_geometry, np.int64),
+            next_observations=take(self.next_observations, last),
+            next_geometry=take_int(self.next_geometry, last),
             dones=self.to_torch(dones).reshape(-1, 1),
             rewards=self.to_torch(rewards.reshape(-1, 1)),
             discounts=self.to_torch(discounts.reshape(-1, 1)),
@@ -671,8 +664,6 @@ class HybridTD3(DemonstrationBatches, TD3):
             )
         if bootstrap not in BOOTSTRAPS:
             raise ValueError(f"unknown bootstrap {bootstrap!r}; use one of {list(BOOTSTRAPS)}")
-        if n_step < 1:
-            raise ValueError(f"n_step must be >= 1, got {n_step}")
         self.bootstrap = bootstrap
         self.n_step = n_step
         self.demo_ratio = demo_ratio
