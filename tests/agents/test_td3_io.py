@@ -9,7 +9,7 @@ import torch
 from stable_baselines3.common.env_util import make_vec_env
 
 from sadem.agents.checkpoint import load_low_level as load_checkpoint
-from sadem.agents.checkpoint import save_checkpoint, shipped_low_level
+from sadem.agents.checkpoint import average_low_level, save_checkpoint, shipped_low_level
 from sadem.agents.config import get_preset, make_model
 from sadem.agents.td3 import HybridTD3
 from sadem.cli import build_parser
@@ -47,6 +47,43 @@ def test_shipped_checkpoints_load_with_their_presets():
         loaded = load_checkpoint(shipped_low_level(name), preset)
         assert loaded.meta.trained_on["objects"] == name
         assert isinstance(loaded.model, HybridTD3)
+
+
+def test_averaged_checkpoints_hold_the_mean_weights_and_name_their_sources(tmp_path):
+    (first, env), (second, _) = short_run(0), short_run(1)
+    for name, model in (("a", first), ("b", second)):
+        save_checkpoint(model, tmp_path / f"{name}.zip", "cpu", {"objects": "single"})
+    averaged = average_low_level([tmp_path / "a.zip", tmp_path / "b.zip"])
+    weights = averaged.model.policy.state_dict()
+    for name, value in first.policy.state_dict().items():
+        expected = (value.double() + second.policy.state_dict()[name].double()) / 2
+        torch.testing.assert_close(weights[name].double(), expected)
+    assert not torch.equal(weights[name], value)  # not one of the two
+    out = save_checkpoint(
+        averaged.model, tmp_path / "mean.zip", "cpu", {}, averaged.meta.averaged_from
+    )
+    loaded = load_checkpoint(out, "cpu")
+    assert loaded.meta.averaged_from == ["a.zip", "b.zip"]
+    obs = env.reset()
+    np.testing.assert_array_equal(
+        loaded.model.predict(obs, deterministic=True)[0],
+        averaged.model.predict(obs, deterministic=True)[0],
+    )
+    # The mean of one policy with itself is that policy.
+    same = average_low_level([tmp_path / "a.zip", tmp_path / "a.zip"])
+    np.testing.assert_array_equal(
+        same.model.predict(obs, deterministic=True)[0], first.predict(obs, deterministic=True)[0]
+    )
+
+
+def test_averaging_refuses_one_checkpoint_and_other_presets(tmp_path):
+    model, _ = short_run(0)
+    save_checkpoint(model, tmp_path / "a.zip", "cpu", {})
+    save_checkpoint(model, tmp_path / "b.zip", "cpu-object", {})
+    with pytest.raises(ValueError, match="two checkpoints or more"):
+        average_low_level([tmp_path / "a.zip"])
+    with pytest.raises(ValueError, match=r"a\.zip was trained with preset 'cpu'"):
+        average_low_level([tmp_path / "a.zip", tmp_path / "b.zip"])
 
 
 def test_checkpoints_of_the_earlier_format_load(tmp_path):

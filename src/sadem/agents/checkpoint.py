@@ -28,6 +28,7 @@ __all__ = [
     "SHIPPED_CHECKPOINTS",
     "CheckpointMeta",
     "LowLevelCheckpoint",
+    "average_low_level",
     "latest_checkpoint",
     "load_low_level",
     "read_meta",
@@ -54,13 +55,16 @@ class CheckpointMeta:
 
     ``preset``: the agent preset the networks were built with; ``trained_on``: the scene
     settings of its run (``objects``, ``stiffness``, ``action_type``, ``layout``), the
-    defaults of ``sadem eval low``; ``versions``: the packages that trained it.
+    defaults of ``sadem eval low``; ``versions``: the packages that trained it;
+    ``averaged_from``: for weights averaged over checkpoints of one run
+    (:func:`average_low_level`), those checkpoints' file names, else empty.
     """
 
     preset: str
     trained_on: dict[str, str] = field(default_factory=dict)
     versions: dict[str, str] = field(default_factory=dict)
     format: str = FORMAT
+    averaged_from: list[str] = field(default_factory=list)
 
 
 class LowLevelCheckpoint(NamedTuple):
@@ -85,10 +89,18 @@ class LowLevelCheckpoint(NamedTuple):
         }
 
 
-def save_checkpoint(model: Any, path: str | Path, preset: str, trained_on: dict[str, str]) -> Path:
+def save_checkpoint(
+    model: Any,
+    path: str | Path,
+    preset: str,
+    trained_on: dict[str, str],
+    averaged_from: list[str] | None = None,
+) -> Path:
     """Write ``model`` and its :class:`CheckpointMeta` to ``path`` (``.zip``) atomically."""
     path = Path(path)
-    meta = CheckpointMeta(preset, dict(trained_on), versions())
+    meta = CheckpointMeta(
+        preset, dict(trained_on), versions(), averaged_from=list(averaged_from or [])
+    )
     with atomic_path(path) as tmp:
         model.save(tmp)
         with zipfile.ZipFile(tmp, "a") as archive:
@@ -168,6 +180,49 @@ def load_low_level(path: str | Path, preset: str | None = None) -> LowLevelCheck
     except (KeyError, OSError, RuntimeError, zipfile.BadZipFile) as err:
         raise ValueError(f"{checkpoint} is a damaged sadem low-level checkpoint: {err}") from err
     return LowLevelCheckpoint(model, meta, checkpoint)
+
+
+def average_low_level(paths: list[str | Path]) -> LowLevelCheckpoint:
+    """The mean of several low-level checkpoints' network weights (all of the policy's
+    parameters: actor, critics and their targets), as one checkpoint.
+
+    Stochastic weight averaging (Izmailov et al. 2018) over checkpoints of one run: the
+    greedy policy of a single checkpoint swings from one to the next, and the mean of
+    nearby ones in weight space is one policy that averages out part of that noise. All
+    must share the preset and every parameter's shape (ValueError naming the file that
+    does not). The result carries the last checkpoint's env step count and metadata, with
+    ``averaged_from`` naming the files; its optimizer state is the last one's.
+    """
+    import torch
+
+    if len(paths) < 2:
+        raise ValueError(f"averaging needs two checkpoints or more, got {len(paths)}")
+    loaded = [load_low_level(path) for path in paths]
+    base = loaded[-1]
+    reference = base.model.policy.state_dict()
+    total = {
+        name: torch.zeros_like(value, dtype=torch.float64) for name, value in reference.items()
+    }
+    for checkpoint in loaded:
+        if checkpoint.meta.preset != base.meta.preset:
+            raise ValueError(
+                f"{checkpoint.path} was trained with preset {checkpoint.meta.preset!r}, "
+                f"{base.path} with {base.meta.preset!r}: their weights cannot be averaged"
+            )
+        weights = checkpoint.model.policy.state_dict()
+        if {k: v.shape for k, v in weights.items()} != {k: v.shape for k, v in reference.items()}:
+            raise ValueError(f"{checkpoint.path}'s networks differ in shape from {base.path}'s")
+        for name, value in weights.items():
+            total[name] += value.double()
+    mean = {name: (value / len(loaded)).to(reference[name].dtype) for name, value in total.items()}
+    base.model.policy.load_state_dict(mean)
+    meta = CheckpointMeta(
+        base.meta.preset,
+        dict(base.meta.trained_on),
+        dict(base.meta.versions),
+        averaged_from=[checkpoint.path.name for checkpoint in loaded],
+    )
+    return LowLevelCheckpoint(base.model, meta, base.path)
 
 
 def agent_level(model: Any) -> str:
