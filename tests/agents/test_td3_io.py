@@ -8,8 +8,8 @@ import pytest
 import torch
 from stable_baselines3.common.env_util import make_vec_env
 
-from sadem.agents.checkpoint import load_low_level as load_checkpoint
 from sadem.agents.checkpoint import average_low_level, save_checkpoint, shipped_low_level
+from sadem.agents.checkpoint import load_low_level as load_checkpoint
 from sadem.agents.config import get_preset, make_model
 from sadem.agents.td3 import HybridTD3
 from sadem.cli import build_parser

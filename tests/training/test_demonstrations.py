@@ -79,6 +79,15 @@ def test_batches_mix_demonstrations_and_online_data(demos):
     assert all(tuple(np.round(a, 5)) in recorded for a in batch.actions[:8].numpy())
 
 
+def test_demonstrations_keep_their_goals_when_online_data_is_relabelled(demos):
+    model = model_with(demos, demo_ratio=0.5, goal_relabel=1.0)
+    assert model.replay_buffer.relabeling.ratio == 1.0
+    assert model.demo_buffer.relabeling is None
+    model.learn(20)
+    batch, n_demo = model._sample(16)
+    assert n_demo == 8 and torch.isfinite(batch.rewards).all()
+
+
 def test_the_bc_term_pulls_the_actor_toward_the_demonstrated_directions(demos):
     model = model_with(demos, demo_ratio=0.5)
     buffer = model.demo_buffer

@@ -48,7 +48,9 @@ class AgentConfig:
     ``margin``, ``margin_radius``: DQfD's large-margin term on the critics for them.
     ``bootstrap``: Eq. 4's next-state value, ``softmax`` (the paper's expectation) or
     ``greedy``; ``n_step``: the length of its return windows (1, the paper's one-step
-    target; see :class:`~sadem.agents.td3.HybridReplayBuffer`).
+    target; see :class:`~sadem.agents.td3.HybridReplayBuffer`); ``goal_relabel``: the
+    fraction of online transitions relabelled with a later upright state as the goal
+    (0, the paper's; :mod:`sadem.agents.relabel`).
     ``algorithm``: ``hybrid-td3`` (SA-DEM's per-point agent) or ``td3`` (the "regress
     contact motion" baseline, :mod:`sadem.agents.regress`); ``action_mode``: the
     Manipulate-v0 action the agent is trained on (``point``, or ``contact`` for td3).
@@ -83,6 +85,7 @@ class AgentConfig:
     margin_radius: float = 0.01
     bootstrap: str = "softmax"
     n_step: int = 1
+    goal_relabel: float = 0.0
     buffer_size: int = 100_000
     algorithm: str = "hybrid-td3"
     action_mode: str = "point"

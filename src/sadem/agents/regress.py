@@ -132,6 +132,10 @@ def make_regress_model(config: Any, env: Any, **kwargs: Any) -> ContactTD3:
     gradient steps, the actor at its ratio)."""
     if config.n_step != 1:
         raise ValueError(f"n_step {config.n_step} applies to the per-point agent's buffer")
+    if config.goal_relabel != 0.0:
+        raise ValueError(
+            f"goal_relabel {config.goal_relabel} applies to the per-point agent's buffer"
+        )
     if config.margin_weight > 0.0:
         raise ValueError(
             f"margin_weight {config.margin_weight} applies to the per-point agent; the "

@@ -53,6 +53,14 @@ from sadem.agents.hybrid import (
     select_points,
     selection_probs,
 )
+from sadem.agents.relabel import (
+    FLOW,
+    POINTS,
+    GoalRelabeling,
+    relabel_flow,
+    upright_cosine,
+)
+from sadem.core.geometry import kabsch_batch
 from sadem.nets.heads import clip_params
 from sadem.nets.pointnet2 import (
     BACKBONES,
@@ -149,6 +157,11 @@ class HybridReplayBuffer(DictReplayBuffer):
     ``gamma``-discounted sum, its next observation and termination the window's last,
     its discount ``gamma ** length``. Transitions are stored one by one, so the buffer's
     files do not depend on ``n_step``.
+
+    With ``relabel_ratio`` > 0 (one-step targets only), that fraction of the drawn
+    transitions whose episode later reaches an upright state gets such a state's pose as
+    its goal, with the reward and termination recomputed (:mod:`sadem.agents.relabel`);
+    again at sample time, so the files do not depend on it either.
     """
 
     def __init__(
@@ -164,9 +177,20 @@ class HybridReplayBuffer(DictReplayBuffer):
         backbone: dict | str = "cpu",
         n_step: int = 1,
         gamma: float = 0.99,
+        relabel_ratio: float = 0.0,
     ) -> None:
         if n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {n_step}")
+        relabeling = GoalRelabeling(relabel_ratio) if relabel_ratio != 0.0 else None
+        if relabeling is not None:
+            if n_step != 1:
+                raise ValueError(f"goal relabelling needs one-step targets, not n_step {n_step}")
+            missing = {POINTS, FLOW} - set(observation_space.spaces)
+            if missing:
+                raise ValueError(
+                    f"goal relabelling needs the observation keys {sorted(missing)} "
+                    "(Manipulate-v0's); this observation has none of them"
+                )
         super().__init__(
             buffer_size,
             observation_space,
@@ -180,6 +204,7 @@ class HybridReplayBuffer(DictReplayBuffer):
         self.backbone = resolve_backbone(backbone)
         self.n_step = int(n_step)
         self.gamma = float(gamma)
+        self.relabeling = relabeling
         # Clouds (positions, per-point features, labels) in float16: about 0.25 mm at
         # 0.5 m and 5e-4 on a unit normal, far below what the agents resolve, for half
         # the memory of the largest arrays (the buffer is pickled at every checkpoint).
@@ -299,9 +324,11 @@ class HybridReplayBuffer(DictReplayBuffer):
     ) -> HybridSamples:
         env_inds = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
         last, rewards, discounts = self._windows(batch_inds, env_inds)
-
-        def take(arrays: dict[str, np.ndarray], rows: np.ndarray) -> dict[str, th.Tensor]:
-            return {k: self.to_torch(v[rows, env_inds]) for k, v in arrays.items()}
+        obs = {k: v[batch_inds, env_inds] for k, v in self.observations.items()}
+        next_obs = {k: v[last, env_inds] for k, v in self.next_observations.items()}
+        dones = self.dones[last, env_inds] * (1 - self.timeouts[last, env_inds])
+        if self.relabeling is not None:
+            self._relabel(batch_inds, env_inds, obs, next_obs, rewards, dones)
 
         def take_int(arrays: dict[str, np.ndarray], rows: np.ndarray) -> dict[str, th.Tensor]:
             return {
@@ -309,42 +336,95 @@ class HybridReplayBuffer(DictReplayBuffer):
                 for k, v in arrays.items()
             }
 
-        dones = self.dones[last, env_inds] * (1 - self.timeouts[last, env_inds])
         return HybridSamples(
-            observations=take(self.observations, batch_inds),
+            observations={k: self.to_torch(v) for k, v in obs.items()},
             geometry=take_int(self.geometry, batch_inds),
             actions=self.to_torch(self.actions[batch_inds, env_inds]),
-            next_observations=take(self.next_observations, last),
+            next_observations={k: self.to_torch(v) for k, v in next_obs.items()},
             next_geometry=take_int(self.next_geometry, last),
             dones=self.to_torch(dones).reshape(-1, 1),
             rewards=self.to_torch(rewards.reshape(-1, 1)),
             discounts=self.to_torch(discounts.reshape(-1, 1)),
         )
 
+    def _stored_after(self, batch_inds: np.ndarray) -> np.ndarray:
+        """How many transitions from each drawn one up to the newest (consecutive in time)."""
+        if self.full:
+            stored = (self.pos - batch_inds) % self.buffer_size
+            stored[stored == 0] = self.buffer_size
+            return stored
+        return self.pos - batch_inds
+
     def _windows(
         self, batch_inds: np.ndarray, env_inds: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each sample's n-step window (class docstring): the index of its last
         transition, its discounted reward sum and ``gamma ** length``."""
-        size = self.buffer_size
-        # Transitions from each drawn one up to the newest are consecutive in time.
-        if self.full:
-            stored = (self.pos - batch_inds) % size
-            stored[stored == 0] = size
-        else:
-            stored = self.pos - batch_inds
+        stored = self._stored_after(batch_inds)
         last = batch_inds.copy()
         rewards = np.zeros(len(batch_inds), np.float32)
         discounts = np.ones(len(batch_inds), np.float32)
         live = np.ones(len(batch_inds), bool)
         for k in range(self.n_step):
             live &= k < stored
-            index = (batch_inds + k) % size
+            index = (batch_inds + k) % self.buffer_size
             rewards += np.where(live, discounts * self.rewards[index, env_inds], 0.0)
             last = np.where(live, index, last)
             discounts = np.where(live, discounts * self.gamma, discounts)
             live &= self.dones[index, env_inds] == 0  # the episode ended here
         return last, rewards, discounts
+
+    def _relabel(
+        self,
+        batch_inds: np.ndarray,
+        env_inds: np.ndarray,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        rewards: np.ndarray,
+        dones: np.ndarray,
+    ) -> None:
+        """Give ``relabeling.ratio`` of the drawn transitions, in place, the goal of an
+        upright state later in their episode (:mod:`sadem.agents.relabel`)."""
+        cfg = self.relabeling
+        assert cfg is not None
+        n, horizon = len(batch_inds), cfg.horizon
+        stored = self._stored_after(batch_inds)
+        rows = np.zeros((n, horizon), np.int64)
+        reached = np.zeros((n, horizon), bool)  # the k-th next state is of the episode
+        live = np.ones(n, bool)
+        for k in range(horizon):
+            live &= k < stored
+            rows[:, k] = (batch_inds + k) % self.buffer_size
+            reached[:, k] = live
+            live &= self.dones[rows[:, k], env_inds] == 0
+        envs = np.broadcast_to(env_inds[:, None], rows.shape)
+        r, e = rows[reached], envs[reached]
+        points = self.next_observations[POINTS][r, e].astype(np.float32)
+        rot, shift = kabsch_batch(points, points + self.next_observations[FLOW][r, e])
+        left_bin = (
+            (self.dones[r, e] == 1)
+            & (self.timeouts[r, e] == 0)
+            & (self.rewards[r, e] <= -cfg.success_distance)
+        )
+        goal = np.zeros(rows.shape, bool)
+        goal[reached] = (upright_cosine(rot) >= np.cos(cfg.upright_tol)) & ~left_bin
+        chosen = np.where(goal, np.random.random(rows.shape), -1.0).argmax(axis=1)
+        picked = np.flatnonzero(goal.any(axis=1) & (np.random.random(n) < cfg.ratio))
+        if not len(picked):
+            return
+        # Row-major order of the reached states: sample i's k-th is at offsets[i] + k.
+        offsets = np.cumsum(reached.sum(axis=1)) - reached.sum(axis=1)
+        at = offsets[picked] + chosen[picked]
+        goal_rot, goal_shift = rot[at], shift[at]
+        for store in (obs, next_obs):
+            store[FLOW] = store[FLOW].astype(np.float32)
+            store[FLOW][picked] = relabel_flow(
+                store[POINTS][picked], store[FLOW][picked], goal_rot, goal_shift
+            )
+        distance = np.linalg.norm(next_obs[FLOW][picked], axis=-1).mean(axis=-1)
+        upright = upright_cosine(rot[offsets[picked]]) >= np.cos(cfg.upright_tol)
+        rewards[picked] = -distance
+        dones[picked] = upright & (distance < cfg.success_distance)
 
 
 class HybridPolicy(BasePolicy):
@@ -583,6 +663,9 @@ class HybridTD3(DemonstrationBatches, TD3):
         observation's frame) are not pushed below it.
     :param n_step: length of the return windows of Eq. 4's target (1: the paper's
         one-step target; see :class:`HybridReplayBuffer`).
+    :param goal_relabel: fraction of the online transitions drawn for an update that
+        get a later upright state of their episode as the goal (0: none, the paper's;
+        see :mod:`sadem.agents.relabel`). Demonstrations keep their goals.
     """
 
     policy_aliases = {"HybridPolicy": HybridPolicy}  # noqa: RUF012 (SB3's class attribute)
@@ -612,6 +695,7 @@ class HybridTD3(DemonstrationBatches, TD3):
         margin_radius: float = 0.01,
         bootstrap: str = "softmax",
         n_step: int = 1,
+        goal_relabel: float = 0.0,
         train_freq: int | tuple[int, str] = 1,
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
@@ -666,6 +750,7 @@ class HybridTD3(DemonstrationBatches, TD3):
             raise ValueError(f"unknown bootstrap {bootstrap!r}; use one of {list(BOOTSTRAPS)}")
         self.bootstrap = bootstrap
         self.n_step = n_step
+        self.goal_relabel = goal_relabel
         self.demo_ratio = demo_ratio
         self.bc_weight = bc_weight
         self.margin_weight = margin_weight
@@ -684,6 +769,7 @@ class HybridTD3(DemonstrationBatches, TD3):
             "backbone": asdict(resolve_backbone(kwargs.get("backbone", "cpu"))),
             "n_step": self.n_step,
             "gamma": self.gamma,
+            "relabel_ratio": self.goal_relabel,
         }
         super()._setup_model()
 

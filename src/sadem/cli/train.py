@@ -27,6 +27,7 @@ AGENT_FLAGS = (
     "bootstrap",
     "condition_actor",
     "n_step",
+    "goal_relabel",
 )
 
 
@@ -185,6 +186,15 @@ def _run_flags(low: argparse.ArgumentParser) -> None:
         type=positive_int,
         default=None,
         help="length of the return windows of the critic's target (default 1, the "
+        "paper's; new runs only)",
+    )
+    low.add_argument(
+        "--goal-relabel",
+        type=float,
+        default=None,
+        metavar="RATIO",
+        help="fraction of the online transitions of each batch relabelled with a later "
+        "upright state of their episode as the goal (hindsight replay; default 0, the "
         "paper's; new runs only)",
     )
     low.add_argument(

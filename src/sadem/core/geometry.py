@@ -20,6 +20,7 @@ __all__ = [
     "axis_angle",
     "farthest_point_indices",
     "kabsch",
+    "kabsch_batch",
     "mat_to_quat",
     "quat_to_mat",
     "quaternion_distance",
@@ -90,6 +91,19 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
     rotation, _ = Rotation.align_vectors(target - ct, source - cs)
     rot = rotation.as_matrix()
     return rot, ct - rot @ cs
+
+
+def kabsch_batch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`kabsch` for a batch of point sets ``(B, N, 3)``: rotations ``(B, 3, 3)`` and
+    translations ``(B, 3)``, by one batched SVD (many small fits at numpy speed)."""
+    source = source.astype(np.float64)
+    target = target.astype(np.float64)
+    cs, ct = source.mean(axis=1), target.mean(axis=1)
+    cov = np.einsum("bni,bnj->bij", target - ct[:, None], source - cs[:, None])
+    u, _, vt = np.linalg.svd(cov)
+    u[:, :, 2] *= np.sign(np.linalg.det(u @ vt))[:, None]  # a rotation, not a reflection
+    rot = u @ vt
+    return rot, ct - np.einsum("bij,bj->bi", rot, cs)
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:

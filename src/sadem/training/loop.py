@@ -100,7 +100,8 @@ def demonstration_buffer(model: Any, path: Path, run: RunConfig, agent: AgentCon
     else:
         from sadem.agents.td3 import HybridReplayBuffer
 
-        kind, kwargs = HybridReplayBuffer, model.replay_buffer_kwargs
+        # Demonstrations keep their goals: the BC and margin terms rank their actions.
+        kind, kwargs = HybridReplayBuffer, {**model.replay_buffer_kwargs, "relabel_ratio": 0.0}
     buffer = kind(
         len(demos),
         model.observation_space,
