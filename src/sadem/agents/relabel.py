@@ -66,5 +66,5 @@ def relabel_flow(
     """Each point's flow ``(B, N, 3)`` toward the pose at which the goal state's map
     ``(goal_rot, goal_shift)`` was fitted: ``G_g^-1(p + flow) - p``."""
     targets = points.astype(np.float64) + flow
-    new = np.einsum("bji,bnj->bni", goal_rot, targets - goal_shift[:, None])
+    new = (targets - goal_shift[:, None]) @ goal_rot  # R^T (q - c), row vectors
     return (new - points).astype(np.float32)

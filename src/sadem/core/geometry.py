@@ -98,12 +98,12 @@ def kabsch_batch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np
     translations ``(B, 3)``, by one batched SVD (many small fits at numpy speed)."""
     source = source.astype(np.float64)
     target = target.astype(np.float64)
-    cs, ct = source.mean(axis=1), target.mean(axis=1)
-    cov = np.einsum("bni,bnj->bij", target - ct[:, None], source - cs[:, None])
+    cs, ct = source.mean(axis=1, keepdims=True), target.mean(axis=1, keepdims=True)
+    cov = np.swapaxes(target - ct, 1, 2) @ (source - cs)  # (B, 3, 3), batched BLAS
     u, _, vt = np.linalg.svd(cov)
     u[:, :, 2] *= np.sign(np.linalg.det(u @ vt))[:, None]  # a rotation, not a reflection
     rot = u @ vt
-    return rot, ct - np.einsum("bij,bj->bi", rot, cs)
+    return rot, ct[:, 0] - (rot @ cs[:, 0, :, None])[..., 0]
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
