@@ -133,3 +133,30 @@ def test_a_relabelling_agent_trains_and_saves_its_ratio_and_bad_settings_are_ref
         _buffer(ratio=0.5, n_step=3)
     with pytest.raises(ValueError, match="goal_relabel 0.5 applies to the per-point agent"):
         make_model(get_preset("regress-object", goal_relabel=0.5), env)
+
+
+def test_on_manipulate_v0_the_fitted_maps_say_what_the_env_says():
+    # The premise: goal_flow is a rigid map to a z-up target, so a fit to one observation
+    # tells whether the object is upright, and the flows' mean is near Eq. 7's distance.
+    import gymnasium as gym
+
+    from sadem.policies.scripted import ScriptedPolicy
+
+    env = gym.make("sadem/Manipulate-v0", objects="single")
+    policy = ScriptedPolicy()
+    upright_seen = 0
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(10):
+            obs, _, terminated, truncated, info = env.step(policy.act(obs))
+            points = obs["object_points"][None]
+            rot, _ = kabsch_batch(points, points + obs["goal_flow"][None])
+            upright = upright_cosine(rot)[0] >= np.cos(np.deg2rad(20.0))
+            assert upright == info["upright"]
+            upright_seen += upright
+            distance = np.linalg.norm(obs["goal_flow"], axis=1).mean()
+            assert distance == pytest.approx(info["distance"], abs=0.02)
+            if terminated or truncated:
+                break
+    env.close()
+    assert upright_seen > 0
