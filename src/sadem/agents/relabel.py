@@ -42,12 +42,15 @@ class GoalRelabeling:
     (where their episode reaches one); ``success_distance`` and ``upright_tol``: the
     env's success test; ``horizon``: how many transitions ahead goals are looked for
     (an episode's length at most). Defaults: :class:`~sadem.tasks.manipulate.TaskConfig`'s.
+    ``fit_points``: about how many points of a cloud each state's rigid fit uses (a
+    rigid map is fixed by a few; the relabelled flows use every point).
     """
 
     ratio: float
     success_distance: float = TaskConfig.success_distance
     upright_tol: float = float(TaskConfig.upright_tol)
     horizon: int = TaskConfig.max_steps
+    fit_points: int = 64
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.ratio <= 1.0:

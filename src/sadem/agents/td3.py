@@ -130,9 +130,6 @@ def record_updates(logger: Any, n_updates: int, **values: list[float]) -> None:
             logger.record(f"train/{name}", float(np.mean(seen)))
 
 
-FIT_POINTS = 64  # points per cloud in goal relabelling's rigid fits
-
-
 class HybridSamples(NamedTuple):
     """A replay batch: observations as tensors ``(B, ...)`` plus their geometry indices."""
 
@@ -402,8 +399,8 @@ class HybridReplayBuffer(DictReplayBuffer):
             live &= self.dones[rows[:, k], env_inds] == 0
         envs = np.broadcast_to(env_inds[:, None], rows.shape)
         r, e = rows[reached], envs[reached]
-        # A rigid map is fixed by a few points: fit it to every k-th (64 or so) of each cloud.
-        stride = max(1, self.next_observations[POINTS].shape[2] // FIT_POINTS)
+        # A rigid map is fixed by a few points: fit it to every k-th of each cloud.
+        stride = max(1, self.next_observations[POINTS].shape[2] // cfg.fit_points)
         points = self.next_observations[POINTS][r, e, ::stride].astype(np.float32)
         rot, shift = kabsch_batch(points, points + self.next_observations[FLOW][r, e, ::stride])
         left_bin = (
