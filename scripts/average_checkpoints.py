@@ -24,9 +24,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, nargs="+", required=True)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
-    run, _ = load_run_config(args.run_dir)
-    paths = [args.run_dir / "checkpoints" / f"model_{steps}.zip" for steps in args.steps]
-    averaged = average_low_level(paths)
+    try:
+        run, _ = load_run_config(args.run_dir)
+        paths = [args.run_dir / "checkpoints" / f"model_{steps}.zip" for steps in args.steps]
+        averaged = average_low_level(paths)
+    except (FileNotFoundError, ValueError) as exc:
+        raise SystemExit(f"error: {exc}") from None
     out = save_checkpoint(
         averaged.model, args.out, run.preset, run.trained_on(), averaged.meta.averaged_from
     )
