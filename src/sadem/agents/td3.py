@@ -355,24 +355,33 @@ class HybridReplayBuffer(DictReplayBuffer):
             return stored
         return self.pos - batch_inds
 
+    def _episode_rows(
+        self, batch_inds: np.ndarray, env_inds: np.ndarray, horizon: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of each drawn transition and of the ``horizon - 1`` after it, and
+        whether each is still of its episode (stored, and no earlier one ended it)."""
+        stored = self._stored_after(batch_inds)
+        rows = (batch_inds[:, None] + np.arange(horizon)) % self.buffer_size
+        reached = np.zeros(rows.shape, bool)
+        live = np.ones(len(batch_inds), bool)
+        for k in range(horizon):
+            live &= k < stored
+            reached[:, k] = live
+            live &= self.dones[rows[:, k], env_inds] == 0  # the episode ended here
+        return rows, reached
+
     def _windows(
         self, batch_inds: np.ndarray, env_inds: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each sample's n-step window (class docstring): the index of its last
         transition, its discounted reward sum and ``gamma ** length``."""
-        stored = self._stored_after(batch_inds)
-        last = batch_inds.copy()
-        rewards = np.zeros(len(batch_inds), np.float32)
-        discounts = np.ones(len(batch_inds), np.float32)
-        live = np.ones(len(batch_inds), bool)
-        for k in range(self.n_step):
-            live &= k < stored
-            index = (batch_inds + k) % self.buffer_size
-            rewards += np.where(live, discounts * self.rewards[index, env_inds], 0.0)
-            last = np.where(live, index, last)
-            discounts = np.where(live, discounts * self.gamma, discounts)
-            live &= self.dones[index, env_inds] == 0  # the episode ended here
-        return last, rewards, discounts
+        rows, reached = self._episode_rows(batch_inds, env_inds, self.n_step)
+        length = reached.sum(axis=1)  # >= 1: the drawn transition itself
+        last = rows[np.arange(len(rows)), length - 1]
+        gammas = (self.gamma ** np.arange(self.n_step)).astype(np.float32)
+        rewards = np.where(reached, self.rewards[rows, env_inds[:, None]], 0.0) @ gammas
+        discounts = (self.gamma**length).astype(np.float32)
+        return last, rewards.astype(np.float32), discounts
 
     def _relabel(
         self,
@@ -387,16 +396,8 @@ class HybridReplayBuffer(DictReplayBuffer):
         upright state later in their episode (:mod:`sadem.agents.relabel`)."""
         cfg = self.relabeling
         assert cfg is not None
-        n, horizon = len(batch_inds), cfg.horizon
-        stored = self._stored_after(batch_inds)
-        rows = np.zeros((n, horizon), np.int64)
-        reached = np.zeros((n, horizon), bool)  # the k-th next state is of the episode
-        live = np.ones(n, bool)
-        for k in range(horizon):
-            live &= k < stored
-            rows[:, k] = (batch_inds + k) % self.buffer_size
-            reached[:, k] = live
-            live &= self.dones[rows[:, k], env_inds] == 0
+        n = len(batch_inds)
+        rows, reached = self._episode_rows(batch_inds, env_inds, cfg.horizon)
         envs = np.broadcast_to(env_inds[:, None], rows.shape)
         r, e = rows[reached], envs[reached]
         # A rigid map is fixed by a few points: fit it to every k-th of each cloud.
