@@ -51,35 +51,47 @@
 # key conditions the critic; the demonstrations are recorded with it).
 #
 #   bash scripts/train_low_level.sh single-stiffness|cuboid-stiffness|train-stiffness
+#
+# cuboid-stiffness-from-single, train-stiffness-from-single: as SET-stiffness, the
+# networks started from the shipped low_single (single-stiffness's 110-200 k weight
+# average) with 2000 warm-up steps instead of training from scratch.
+#
+#   bash scripts/train_low_level.sh cuboid-stiffness-from-single|train-stiffness-from-single
 set -euo pipefail
-set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin|SET-stiffness (SET: single, cuboid, train) [RUNS_DIR]}"
+set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin|SET-stiffness|SET-stiffness-from-single (SET: single, cuboid, train; from-single: cuboid, train) [RUNS_DIR]}"
 runs="${2:-runs}"
 case "$set_name" in
-    *-demos|*-lookahead|*-search|*-margin|*-stiffness)
-        objects="${set_name%-*}"
+    cuboid-stiffness-from-single|train-stiffness-from-single|*-demos|*-lookahead|*-search|*-margin|*-stiffness)
+        objects="${set_name%%-*}"
+        kind="${set_name#*-}"
+        kind="${kind%%-*}"
         extra=()
         preset=cpu-object
-        if [ "${set_name##*-}" = search ]; then
+        if [ "$kind" = search ]; then
             run_dir="$runs/low_${objects}_search"
             demos="$runs/demos_${objects}_search.npz"
             sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
                 --policy lookahead --keep-search --no-progress
             extra=(--search-data)
-        elif [ "${set_name##*-}" = lookahead ] || [ "${set_name##*-}" = margin ]; then
-            run_dir="$runs/low_${objects}_${set_name##*-}"
+        elif [ "$kind" = lookahead ] || [ "$kind" = margin ]; then
+            run_dir="$runs/low_${objects}_${kind}"
             demos="$runs/demos_${objects}_lookahead.npz"
             sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
                 --policy lookahead --no-progress
-            if [ "${set_name##*-}" = margin ]; then
+            if [ "$kind" = margin ]; then
                 extra=(--margin-weight 0.1)
             fi
-        elif [ "${set_name##*-}" = stiffness ]; then
-            run_dir="$runs/low_${objects}_stiffness"
+        elif [ "$kind" = stiffness ]; then
+            run_dir="$runs/low_${set_name//-/_}"
             demos="$runs/demos_${objects}_lookahead_stiffness.npz"
             sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
                 --policy lookahead --observe-stiffness --no-progress
             extra=(--margin-weight 0.1)
             preset=cpu-object-stiffness
+            if [ "$set_name" != "$objects-stiffness" ]; then
+                extra+=(--init-from "$(python -c 'from sadem.agents.checkpoint import shipped_low_level; print(shipped_low_level("single"))')"
+                    --learning-starts 2000)
+            fi
         else
             run_dir="$runs/low_${objects}_demos"
             demos="$runs/demos_${objects}.npz"
@@ -100,7 +112,7 @@ case "$set_name" in
     single) objects=single; steps=500000; switch=127362 ;;
     cuboid) objects=cuboid; steps=1000000; switch=94193 ;;
     cuboid-from-single) objects=cuboid; steps=1000000; switch=0 ;;
-    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin / SET-stiffness (SET: single, cuboid, train)" >&2; exit 2 ;;
+    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin / SET-stiffness (SET: single, cuboid, train) or cuboid-stiffness-from-single / train-stiffness-from-single" >&2; exit 2 ;;
 esac
 run_dir="$runs/low_${set_name//-/_}"
 common=(--preset cpu --objects "$objects" --stiffness mixed --action-type mixed

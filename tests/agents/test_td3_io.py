@@ -43,7 +43,7 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
 
 
 def test_shipped_checkpoints_load_with_their_presets():
-    for name, preset in (("single", "cpu-object"), ("cuboid", "cpu-object")):
+    for name, preset in (("single", "cpu-object-stiffness"), ("cuboid", "cpu-object")):
         loaded = load_checkpoint(shipped_low_level(name), preset)
         assert loaded.meta.trained_on["objects"] == name
         assert isinstance(loaded.model, HybridTD3)
@@ -415,3 +415,8 @@ def test_a_resume_keeps_the_saved_settings_unless_a_flag_is_given(tmp_path):
     assert changed["run"]["total_steps"] == 40
     assert changed["changes"] == [{"steps": 30, "total_steps": 40}]
     assert json.loads((run / "latest.json").read_text())["steps"] == 40
+
+
+def test_shipped_single_agent_is_a_weight_average():
+    loaded = load_checkpoint(shipped_low_level("single"), "cpu-object-stiffness")
+    assert loaded.meta.averaged_from == [f"model_{k}0000.zip" for k in range(11, 21)]

@@ -60,3 +60,50 @@ def test_average_checkpoints_writes_the_mean_and_names_a_missing_checkpoint(tmp_
     assert (
         failed.stderr.strip().startswith("error: checkpoint ") and "model_40.zip" in failed.stderr
     )
+
+
+def _train_low_level_commands(tmp_path: Path, set_name: str) -> list[list[str]]:
+    """The ``sadem`` command lines ``train_low_level.sh SET`` runs, recorded by a stand-in
+    ``sadem`` on PATH (one JSON list per call)."""
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    log = tmp_path / "calls.jsonl"
+    stand_in = bin_dir / "sadem"
+    stand_in.write_text(
+        f"#!{sys.executable}\nimport json, sys\n"
+        f"open({str(log)!r}, 'a').write(json.dumps(sys.argv[1:]) + '\\n')\n"
+    )
+    stand_in.chmod(0o755)
+    python_dir = Path(sys.executable).parent
+    env = {"PATH": f"{bin_dir}:{python_dir}:/usr/bin:/bin"}
+    subprocess.run(
+        ["bash", SCRIPTS / "train_low_level.sh", set_name, tmp_path / "runs"],
+        env=env,
+        check=True,
+        capture_output=True,
+    )
+    return [json.loads(line) for line in log.read_text().splitlines()]
+
+
+def test_train_low_level_stiffness_from_single_starts_from_the_shipped_single_agent(tmp_path):
+    from sadem.agents.checkpoint import shipped_low_level
+
+    build, train_cmd = _train_low_level_commands(tmp_path, "cuboid-stiffness-from-single")
+    runs = tmp_path / "runs"
+    assert build[:2] == ["demos", "build"]
+    assert build[build.index("--out") + 1] == str(runs / "demos_cuboid_lookahead_stiffness.npz")
+    assert "--observe-stiffness" in build
+    assert train_cmd[:2] == ["train", "low"]
+    assert train_cmd[train_cmd.index("--out") + 1] == str(runs / "low_cuboid_stiffness_from_single")
+    assert train_cmd[train_cmd.index("--init-from") + 1] == str(shipped_low_level("single"))
+    assert train_cmd[train_cmd.index("--preset") + 1] == "cpu-object-stiffness"
+    assert train_cmd[train_cmd.index("--objects") + 1] == "cuboid"
+
+
+def test_train_low_level_stiffness_trains_from_scratch(tmp_path):
+    _, train_cmd = _train_low_level_commands(tmp_path, "cuboid-stiffness")
+    assert train_cmd[train_cmd.index("--out") + 1] == str(
+        tmp_path / "runs" / "low_cuboid_stiffness"
+    )
+    assert "--init-from" not in train_cmd
+    assert train_cmd[train_cmd.index("--margin-weight") + 1] == "0.1"
