@@ -80,7 +80,7 @@ def plot_curves(
     from matplotlib.figure import Figure
 
     curves = [load_curve(d) for d in run_dirs]
-    fig = Figure(figsize=(7.0, 5.6), dpi=120)
+    fig = Figure(figsize=(9.0, 5.6), dpi=120)
     FigureCanvasAgg(fig)
     ax, ax_dist = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
     for curve in curves:
@@ -107,7 +107,8 @@ def plot_curves(
     # Margins keep lines at 0 and 1 visibly inside the panel.
     ax.set_ylim(-0.05, 1.05)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    # Beside the panel, so that no curve is hidden behind it.
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax_dist.set_xlabel("env steps")
     ax_dist.set_ylabel("mean final\ndistance [cm]")
     distances = [100 * c.final_distance[np.isfinite(c.final_distance)] for c in curves]
@@ -117,5 +118,5 @@ def plot_curves(
     fig.tight_layout()
     path = Path(path)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp)
+        fig.savefig(tmp, bbox_inches="tight")
     return path
