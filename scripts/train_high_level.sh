@@ -10,15 +10,17 @@
 #
 #   bash scripts/train_high_level.sh full [RUNS_DIR [FLAGS...]]
 #   bash scripts/train_high_level.sh no-stiffness|no-memory|discrete-reward [RUNS_DIR [FLAGS...]]
+#   bash scripts/train_high_level.sh full-object [RUNS_DIR [FLAGS...]]   # preset high-cpu-object
 #   sadem plot curves RUNS_DIR/high_full RUNS_DIR/high_no_stiffness RUNS_DIR/high_no_memory \
 #       RUNS_DIR/high_discrete_reward --out curves_high.png     # Fig. 7(d)
 set -euo pipefail
-variant="${1:?usage: train_high_level.sh full|no-stiffness|no-memory|discrete-reward [RUNS_DIR]}"
+variant="${1:?usage: train_high_level.sh full|full-object|no-stiffness|no-memory|discrete-reward [RUNS_DIR]}"
 runs="${2:-runs}"
 shift $(( $# < 2 ? $# : 2 ))
 case "$variant" in
-    full) ablation=() ;;
-    no-stiffness|no-memory|discrete-reward) ablation=(--ablation "$variant") ;;
+    full) variant_flags=() ;;
+    full-object) variant_flags=(--preset high-cpu-object) ;;
+    no-stiffness|no-memory|discrete-reward) variant_flags=(--ablation "$variant") ;;
     *) echo "unknown variant '$variant'" >&2; exit 2 ;;
 esac
 run_dir="$runs/high_${variant//-/_}"
@@ -27,4 +29,4 @@ common=(--objects train --stiffness mixed --layout fixed --seed 0 --checkpoint-e
 if [ -f "$run_dir/latest.json" ]; then
     exec sadem train high --resume "$run_dir" "${common[@]}" "$@"
 fi
-exec sadem train high --out "$run_dir" "${common[@]}" "${ablation[@]}" "$@"
+exec sadem train high --out "$run_dir" "${common[@]}" "${variant_flags[@]}" "$@"

@@ -8,6 +8,7 @@ from typing import Any
 
 from sadem.agents.hybrid import (
     HACMAN_SPEC,
+    HIGH_LEVEL_OBJECT_SPEC,
     HIGH_LEVEL_SPEC,
     LAMBDA_INVERSE_TEMPERATURE,
     LAMBDA_TABLE1_LITERAL,
@@ -159,6 +160,20 @@ PRESETS: dict[str, AgentConfig] = {
         n_object_points=128,
         n_env_points=256,
         spec=HIGH_LEVEL_SPEC,
+        param_kind="tanh",
+        batch_size=128,
+        learning_starts=5000,
+    ),
+    # high-cpu with the environment cloud in the object's frame (HIGH_LEVEL_OBJECT_SPEC):
+    # the plane points' features are their offsets from the object.
+    "high-cpu-object": AgentConfig(
+        name="high-cpu-object",
+        backbone=CPU,
+        actor_hidden=(32,),
+        critic_hidden=(32,),
+        n_object_points=128,
+        n_env_points=256,
+        spec=HIGH_LEVEL_OBJECT_SPEC,
         param_kind="tanh",
         batch_size=128,
         learning_starts=5000,

@@ -169,6 +169,25 @@ HIGH_LEVEL_SPEC = ObservationSpec(
 plane / wall labels, per point (only plane points may be chosen as the target position),
 and MI-EF's grasp-region and tactile branches (:mod:`sadem.nets.mief`)."""
 
+HIGH_LEVEL_OBJECT_SPEC = ObservationSpec(
+    clouds=(
+        CloudSpec("env_points", (), segment=0, label="env_labels"),
+        CloudSpec("grasp_points", (), segment=2, label="grasp_labels"),
+    ),
+    selectable=0,
+    select_label=PLANE,
+    conditions=(),
+    n_segments=4,
+    frame=FrameSpec(centre_cloud=1, scale=1.0, crop=(0, 64), displacements=()),
+    context=ContextSpec(),
+)
+"""The high-level contract in the object's frame: as :data:`HIGH_LEVEL_SPEC`, and the
+environment cloud's per-point backbone also sees the 64 grasp-prior points nearest the
+object's centre (segments 2 non-graspable, 3 graspable), all positions relative to that
+centre (metres). A plane point's feature then says where it lies from the object (the
+suggested poses of Eq. 6 are the object's own place for a poke and the nearest panel for
+a flip), which the world frame leaves to the critic to work out from the scene context."""
+
 HACMAN_SPEC = ObservationSpec(
     clouds=(
         CloudSpec("object_points", ("goal_flow",), segment=0),

@@ -70,7 +70,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "the paper's ablations. Evaluations score the map-predicted success of the "
         "decisions (Eq. 5).",
     )
-    high.add_argument("--preset", default=None, help="high-cpu (new runs; default high-cpu)")
+    high.add_argument(
+        "--preset", default=None, help="high-cpu | high-cpu-object (new runs; default high-cpu)"
+    )
     high.add_argument(
         "--ablation",
         default=None,
