@@ -10,16 +10,28 @@
 #
 #   bash scripts/train_high_level.sh full [RUNS_DIR [FLAGS...]]
 #   bash scripts/train_high_level.sh no-stiffness|no-memory|discrete-reward [RUNS_DIR [FLAGS...]]
-#   bash scripts/train_high_level.sh full-object [RUNS_DIR [FLAGS...]]   # preset high-cpu-object
+#
+# full-object: the full agent with its environment cloud in the object's frame (preset
+# high-cpu-object). full-object-search: as full-object, and the decision search's
+# decisions (2000 training-set scenes, built first, resumable) in half of every batch with
+# a behaviour-cloning term on the actor and DQfD's large-margin term on the critics.
+#
+#   bash scripts/train_high_level.sh full-object|full-object-search [RUNS_DIR [FLAGS...]]
 #   sadem plot curves RUNS_DIR/high_full RUNS_DIR/high_no_stiffness RUNS_DIR/high_no_memory \
 #       RUNS_DIR/high_discrete_reward --out curves_high.png     # Fig. 7(d)
 set -euo pipefail
-variant="${1:?usage: train_high_level.sh full|full-object|no-stiffness|no-memory|discrete-reward [RUNS_DIR]}"
+variant="${1:?usage: train_high_level.sh full|full-object|full-object-search|no-stiffness|no-memory|discrete-reward [RUNS_DIR]}"
 runs="${2:-runs}"
 shift $(( $# < 2 ? $# : 2 ))
 case "$variant" in
     full) variant_flags=() ;;
     full-object) variant_flags=(--preset high-cpu-object) ;;
+    full-object-search)
+        demos="$runs/demos_high_train_search.npz"
+        sadem demos build --out "$demos" --policy search --objects train --episodes 2000 \
+            --n-env-points 256 --no-progress
+        variant_flags=(--preset high-cpu-object --demos "$demos" --demo-ratio 0.5
+            --bc-weight 0.5 --margin-weight 1.0) ;;
     no-stiffness|no-memory|discrete-reward) variant_flags=(--ablation "$variant") ;;
     *) echo "unknown variant '$variant'" >&2; exit 2 ;;
 esac

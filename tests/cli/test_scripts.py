@@ -62,11 +62,11 @@ def test_average_checkpoints_writes_the_mean_and_names_a_missing_checkpoint(tmp_
     )
 
 
-def _train_low_level_commands(tmp_path: Path, set_name: str) -> list[list[str]]:
-    """The ``sadem`` command lines ``train_low_level.sh SET`` runs, recorded by a stand-in
+def _script_commands(tmp_path: Path, script: str, variant: str) -> list[list[str]]:
+    """The ``sadem`` command lines ``SCRIPT VARIANT RUNS`` runs, recorded by a stand-in
     ``sadem`` on PATH (one JSON list per call)."""
     bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
+    bin_dir.mkdir(parents=True)
     log = tmp_path / "calls.jsonl"
     stand_in = bin_dir / "sadem"
     stand_in.write_text(
@@ -77,7 +77,7 @@ def _train_low_level_commands(tmp_path: Path, set_name: str) -> list[list[str]]:
     python_dir = Path(sys.executable).parent
     env = {"PATH": f"{bin_dir}:{python_dir}:/usr/bin:/bin"}
     subprocess.run(
-        ["bash", SCRIPTS / "train_low_level.sh", set_name, tmp_path / "runs"],
+        ["bash", SCRIPTS / script, variant, tmp_path / "runs"],
         env=env,
         check=True,
         capture_output=True,
@@ -88,7 +88,9 @@ def _train_low_level_commands(tmp_path: Path, set_name: str) -> list[list[str]]:
 def test_train_low_level_stiffness_from_single_starts_from_the_shipped_single_agent(tmp_path):
     from sadem.agents.checkpoint import shipped_low_level
 
-    build, train_cmd = _train_low_level_commands(tmp_path, "cuboid-stiffness-from-single")
+    build, train_cmd = _script_commands(
+        tmp_path, "train_low_level.sh", "cuboid-stiffness-from-single"
+    )
     runs = tmp_path / "runs"
     assert build[:2] == ["demos", "build"]
     assert build[build.index("--out") + 1] == str(runs / "demos_cuboid_lookahead_stiffness.npz")
@@ -101,9 +103,28 @@ def test_train_low_level_stiffness_from_single_starts_from_the_shipped_single_ag
 
 
 def test_train_low_level_stiffness_trains_from_scratch(tmp_path):
-    _, train_cmd = _train_low_level_commands(tmp_path, "cuboid-stiffness")
+    _, train_cmd = _script_commands(tmp_path, "train_low_level.sh", "cuboid-stiffness")
     assert train_cmd[train_cmd.index("--out") + 1] == str(
         tmp_path / "runs" / "low_cuboid_stiffness"
     )
     assert "--init-from" not in train_cmd
     assert train_cmd[train_cmd.index("--margin-weight") + 1] == "0.1"
+
+
+def test_train_high_level_object_variants_take_the_object_frame_preset(tmp_path):
+    runs = tmp_path / "runs"
+    (train_cmd,) = _script_commands(tmp_path / "a", "train_high_level.sh", "full-object")
+    assert train_cmd[:2] == ["train", "high"]
+    assert train_cmd[train_cmd.index("--preset") + 1] == "high-cpu-object"
+    assert train_cmd[train_cmd.index("--out") + 1] == str(
+        tmp_path / "a" / "runs" / "high_full_object"
+    )
+    assert "--demos" not in train_cmd
+    build, train_cmd = _script_commands(tmp_path, "train_high_level.sh", "full-object-search")
+    demos = str(runs / "demos_high_train_search.npz")
+    assert build[:2] == ["demos", "build"] and build[build.index("--out") + 1] == demos
+    assert build[build.index("--policy") + 1] == "search"
+    assert train_cmd[train_cmd.index("--out") + 1] == str(runs / "high_full_object_search")
+    assert train_cmd[train_cmd.index("--demos") + 1] == demos
+    assert train_cmd[train_cmd.index("--margin-weight") + 1] == "1.0"
+    assert train_cmd[train_cmd.index("--preset") + 1] == "high-cpu-object"
