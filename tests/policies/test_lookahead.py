@@ -53,3 +53,25 @@ def test_a_wrapped_env_is_refused(env):
         LookaheadPolicy(env)
     with pytest.raises(ValueError, match="candidates and search_steps must be >= 0"):
         LookaheadPolicy(env.unwrapped, candidates=-1)
+
+
+def test_search_tries_the_given_actions_and_returns_the_whole_rollout(env):
+    policy = LookaheadPolicy(env.unwrapped, candidates=0)
+    obs, _ = env.reset(seed=SEEDS[1])
+    for _ in range(2):  # search at a later step too, where act would not
+        obs, *_ = env.step(ScriptedPolicy().act(obs))
+    before = _state(env)
+    student = np.r_[0.0, 0.0, 0.0, -1.0].astype(np.float32)  # the first point, pushed down
+    result = policy.search(obs, also=[student])
+    np.testing.assert_array_equal(_state(env), before)
+    if policy.rollouts == 1:
+        assert result.outcome.success  # the base action's rollout succeeded: no more tried
+    else:
+        assert policy.rollouts == 2  # the base action, then the given one; none drawn
+    first = result.rollout[0]
+    assert first[0] is obs and np.array_equal(first[1], result.action)
+    assert result.rollout[-1][4] or result.rollout[-1][5]  # it runs to the episode's end
+    ends = [t[4] or t[5] for t in result.rollout[:-1]]
+    assert not any(ends)
+    for earlier, later in zip(result.rollout, result.rollout[1:], strict=False):
+        assert earlier[3] is later[0]  # one step's next observation is the next one's

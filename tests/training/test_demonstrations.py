@@ -9,8 +9,10 @@ import torch
 from stable_baselines3.common.env_util import make_vec_env
 
 import sadem  # noqa: F401  (registers the envs)
+from sadem.agents.checkpoint import save_checkpoint
 from sadem.agents.config import get_preset, make_model
 from sadem.cli import main
+from sadem.policies.checkpoint import CheckpointPolicy
 from sadem.training.demonstrations import (
     DemonstrationConfig,
     Demonstrations,
@@ -66,7 +68,7 @@ def model_with(demos, **agent):
         lambda: gym.make("sadem/Manipulate-v0", n_object_points=32, n_env_points=32), seed=0
     )
     model = make_model(get_preset("cpu", buffer_size=500, learning_starts=8, **agent), env, seed=0)
-    model.set_demonstrations(demonstration_buffer(model, demos, RunConfig(), get_preset("cpu")))
+    model.set_demonstrations(demonstration_buffer(model, [demos], RunConfig(), get_preset("cpu")))
     return model
 
 
@@ -140,7 +142,7 @@ def test_demonstrations_of_other_cloud_sizes_are_refused(demos):
     with pytest.raises(
         ValueError, match="'env_labels' of shape \\(32,\\), the agent expects \\(64,\\)"
     ):
-        demonstration_buffer(model, demos, RunConfig(), get_preset("cpu"))
+        demonstration_buffer(model, [demos], RunConfig(), get_preset("cpu"))
 
 
 def test_a_lookahead_build_records_its_demonstrator_and_refuses_another(tmp_path):
@@ -209,7 +211,7 @@ def test_search_data_starts_the_replay_buffer_and_is_refused_without_it(tmp_path
             agent=agent,
             progress=False,
         )
-    with pytest.raises(ValueError, match="search_data needs a demonstration file"):
+    with pytest.raises(ValueError, match="search_data needs one demonstration file"):
         RunConfig(search_data=True)
 
 
@@ -303,3 +305,68 @@ def test_demonstrations_serve_only_runs_with_the_same_returns_and_action_type(de
             agent=agent,
             progress=False,
         )
+
+
+@pytest.fixture(scope="module")
+def student(tmp_path_factory):
+    """An untrained agent of the 32-point clouds, as a checkpoint."""
+    env = make_vec_env(
+        lambda: gym.make("sadem/Manipulate-v0", n_object_points=32, n_env_points=32), seed=0
+    )
+    model = make_model(get_preset("cpu", buffer_size=100), env, seed=0)
+    return save_checkpoint(model, tmp_path_factory.mktemp("student") / "s.zip", "cpu", {})
+
+
+def test_corrections_sit_on_the_states_the_student_reaches(student, tmp_path):
+    config = replace(
+        CONFIG,
+        episodes=2,
+        policy="corrections",
+        student=str(student),
+        candidates=2,
+        search_steps=3,
+    )
+    demos = build_demonstrations(tmp_path / "c.npz", config, progress=False)
+    shown = demos.demonstrated
+    ends = shown.dones + shown.timeouts
+    # Every kept segment is a whole rollout: one end each, one per searched step.
+    assert ends.sum() == demos.episodes_kept
+    starts = np.flatnonzero(np.r_[1.0, ends[:-1]])
+    # The student's own episodes, replayed: the segments start where it stood.
+    policy = CheckpointPolicy.load(student)
+    scene = {"objects": "single", "stiffness": "mixed", "layout": "fixed"}
+    env = gym.make("sadem/Manipulate-v0", **scene, n_object_points=32, n_env_points=32)
+    visited = []
+    for i in range(2):
+        obs, _ = env.reset(seed=config.seed + i)
+        for _ in range(config.search_steps):
+            visited.append(obs["object_points"].tobytes())
+            obs, _, terminated, truncated, _ = env.step(policy.act(obs))
+            if terminated or truncated:
+                break
+    env.close()
+    assert [shown.obs["object_points"][i].tobytes() for i in starts] == visited
+
+
+def test_corrections_refuse_a_student_of_other_settings(student, tmp_path):
+    config = replace(
+        CONFIG, episodes=1, policy="corrections", student=str(student), n_env_points=64
+    )
+    with pytest.raises(ValueError, match="needs n_env_points=32 \\(the build has 64\\)"):
+        build_demonstrations(tmp_path / "c.npz", config, progress=False)
+    assert not (tmp_path / "c.npz").exists()
+    with pytest.raises(ValueError, match="corrections demonstrator, and only it, needs a student"):
+        DemonstrationConfig(policy="corrections")
+
+
+def test_demonstration_files_are_pooled(demos):
+    one = Demonstrations.load(demos)
+    model = model_with(demos)
+    pooled = demonstration_buffer(model, [demos, demos], RunConfig(), get_preset("cpu"))
+    assert pooled.size() == 2 * len(one)
+    np.testing.assert_array_equal(
+        pooled.actions[len(one) : 2 * len(one), 0], one.demonstrated.actions
+    )
+    assert RunConfig(demos=[str(demos), str(demos)]).demo_files() == [str(demos)] * 2
+    with pytest.raises(ValueError, match="search_data needs one demonstration file"):
+        RunConfig(demos=[str(demos), str(demos)], search_data=True)

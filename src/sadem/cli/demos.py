@@ -17,7 +17,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         description="Play a demonstrator on seeded scenes and keep the episodes that reach "
         "their target (whole episodes: a flip's setup pushes included): the scripted "
         "strategies, or the scripted strategies improved by simulated rollouts "
-        "(lookahead); or, for the high level, Decide-v0 decisions of the decision search "
+        "(lookahead); or a trained agent's episodes with the lookahead's corrections at "
+        "the states it reaches (corrections, DAgger's labelling; --student); or, for the "
+        "high level, Decide-v0 decisions of the decision search "
         "(search; every one kept; --n-object-points sizes the grasp cloud). Resumable: "
         "rerunning the same command continues the file.",
     )
@@ -32,7 +34,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--seed", type=non_negative_int, default=None, help="first scene's seed")
     build.add_argument(
         "--policy",
-        choices=("scripted", "lookahead", "search"),
+        choices=("scripted", "lookahead", "corrections", "search"),
         default="scripted",
         help="the demonstrator",
     )
@@ -40,13 +42,21 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--candidates",
         type=non_negative_int,
         default=16,
-        help="lookahead: actions tried besides the scripted one at each searched step",
+        help="lookahead, corrections: actions drawn besides the scripted one (and the "
+        "student's) at each searched step",
     )
     build.add_argument(
         "--search-steps",
         type=non_negative_int,
         default=3,
-        help="lookahead: the first steps of an episode at which it searches",
+        help="lookahead, corrections: the first steps of an episode at which it searches",
+    )
+    build.add_argument(
+        "--student",
+        type=Path,
+        default=None,
+        metavar="CHECKPOINT",
+        help="corrections: the low-level checkpoint that plays the episodes",
     )
     build.add_argument(
         "--keep-search",
@@ -92,10 +102,13 @@ def _build(args: argparse.Namespace) -> int:
         keep_search=args.keep_search,
         adhesive=args.adhesive,
         observe_stiffness=args.observe_stiffness,
+        student=None if args.student is None else str(args.student),
     )
     demos = build_demonstrations(args.out, config, progress=not args.no_progress)
     print(
-        f"{args.out}: {demos.episodes_kept} of {demos.episodes_played} episodes kept, "
+        f"{args.out}: {demos.episodes_kept} "
+        f"{'corrected segments' if args.policy == 'corrections' else 'episodes'} kept of "
+        f"{demos.episodes_played} episodes, "
         f"{len(demos)} transitions"
         + (f", {len(demos.search)} search transitions" if args.keep_search else "")
     )

@@ -139,8 +139,10 @@ def _run_flags(low: argparse.ArgumentParser) -> None:
     low.add_argument(
         "--demos",
         default=None,
+        nargs="+",
         metavar="FILE",
-        help="demonstrations (sadem demos build) sampled with the online data",
+        help="demonstrations (sadem demos build) sampled with the online data; several "
+        "files are pooled",
     )
     low.add_argument(
         "--search-data",
@@ -223,6 +225,10 @@ def _train(args: argparse.Namespace) -> int:
     from sadem.training.loop import train
     from sadem.training.run import RunConfig
 
+    if args.demos is not None:
+        args.demos = [str(p) for p in args.demos]
+        if len(args.demos) == 1:
+            args.demos = args.demos[0]
     given = {
         name: getattr(args, name)
         for name in RunConfig.field_names()

@@ -36,7 +36,7 @@ from sadem.envs.manipulate import EnvSnapshot, ManipulateEnv
 from sadem.policies.base import Policy
 from sadem.policies.scripted import ScriptedPolicy
 
-__all__ = ["LookaheadPolicy", "RolloutOutcome", "Transition"]
+__all__ = ["LookaheadPolicy", "RolloutOutcome", "SearchResult", "Transition"]
 
 Transition = tuple[dict[str, np.ndarray], np.ndarray, float, dict[str, np.ndarray], bool, bool]
 """``(obs, action, reward, next_obs, terminated, truncated)``."""
@@ -51,6 +51,15 @@ class RolloutOutcome(NamedTuple):
 
     def better_than(self, other: RolloutOutcome | None) -> bool:
         return other is None or (self.success, -self.distance) > (other.success, -other.distance)
+
+
+class SearchResult(NamedTuple):
+    """The best action of one search, how its rollout ended, and that rollout's steps."""
+
+    action: np.ndarray
+    outcome: RolloutOutcome
+    rollout: list[Transition]
+    """Every step of the action's rollout, the action's own first, to the episode's end."""
 
 
 class LookaheadPolicy:
@@ -103,36 +112,51 @@ class LookaheadPolicy:
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         snapshot = self.env.snapshot()
-        base_action = np.asarray(self.base.act(obs), dtype=np.float32)
         if self._solved_episode == snapshot.episode or snapshot.steps >= self.search_steps:
-            return base_action
-        best_action, best = base_action, None
-        for action in [base_action, *self._candidates(obs, base_action)]:
-            outcome = self._rollout(snapshot, obs, action)
-            if outcome.better_than(best):
-                best_action, best = action, outcome
+            return np.asarray(self.base.act(obs), dtype=np.float32)
+        result = self.search(obs)
+        if result.outcome.success:
+            self._solved_episode = snapshot.episode
+        return result.action
+
+    def search(
+        self, obs: dict[str, np.ndarray], also: list[np.ndarray] | tuple = ()
+    ) -> SearchResult:
+        """Search from the env's current state, whatever its step: the base action, then
+        the actions ``also`` (e.g. a student's), then the drawn candidates; stops at the
+        first rollout that succeeds. The env is restored to the state it was found in."""
+        snapshot = self.env.snapshot()
+        base_action = np.asarray(self.base.act(obs), dtype=np.float32)
+        tried = [base_action, *(np.asarray(a, np.float32) for a in also)]
+        best: SearchResult | None = None
+        for action in [*tried, *self._candidates(obs, base_action)]:
+            outcome, rollout = self._rollout(snapshot, obs, action)
+            if outcome.better_than(None if best is None else best.outcome):
+                best = SearchResult(action, outcome, rollout)
             if outcome.success:
-                self._solved_episode = snapshot.episode
                 break
         self.env.restore(snapshot)
-        return best_action
+        assert best is not None  # the base action is always tried
+        return best
 
     def _rollout(
         self, snapshot: EnvSnapshot, obs: dict[str, np.ndarray], action: np.ndarray
-    ) -> RolloutOutcome:
+    ) -> tuple[RolloutOutcome, list[Transition]]:
         self.rollouts += 1
         env = self.env
         env.restore(snapshot)
-        next_obs, reward, terminated, truncated, info = env.step(action)
+        steps: list[Transition] = []
+        while True:
+            next_obs, reward, terminated, truncated, info = env.step(action)
+            steps.append((obs, action, float(reward), next_obs, bool(terminated), bool(truncated)))
+            if terminated or truncated:
+                break
+            obs = next_obs
+            action = np.asarray(self.base.act(obs), dtype=np.float32)
         if self.record:
-            self.transitions.append(
-                (obs, action, float(reward), next_obs, bool(terminated), bool(truncated))
-            )
-        obs = next_obs
-        while not (terminated or truncated):
-            obs, _, terminated, truncated, info = env.step(self.base.act(obs))
+            self.transitions.append(steps[0])
         distance = 1.0 if info["out_of_bounds"] else float(info["distance"])
-        return RolloutOutcome(bool(info["is_success"]), distance)
+        return RolloutOutcome(bool(info["is_success"]), distance), steps
 
     def _candidates(self, obs: dict[str, np.ndarray], base_action: np.ndarray) -> list:
         points = np.asarray(obs["object_points"], dtype=np.float64)

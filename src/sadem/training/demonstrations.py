@@ -18,6 +18,16 @@ the file (:func:`fill_buffer`), so one file serves every preset with the same cl
 sizes. Keeping only successful episodes scores a flip demonstration by its whole
 episode, setup pushes included, not by its single greedy steps.
 
+``policy="corrections"`` is DAgger's labelling (Ross et al. 2011) with the lookahead as
+the expert: a trained agent (``student``, a checkpoint) plays the episode, and at each of
+its first ``search_steps`` steps the lookahead searches from the state the student
+reached, its candidates the scripted action, the student's own and ``candidates``
+others. Where a rollout succeeds, that rollout (the corrected action, then the scripted
+strategies to the end of the episode) is kept as a demonstrated segment; the student
+then takes its own action. The demonstrations so sit where the student goes, not where
+the teacher would, and each one is scored by its whole rollout. ``episodes_kept``
+counts the kept segments.
+
 With ``keep_search`` a lookahead build also keeps its *search transitions*: the first
 step of every rollout it ran, in every episode, successful or not. Each searched state
 then comes with the one-step outcomes of up to ``candidates + 1`` different actions.
@@ -54,7 +64,9 @@ from sadem.training.run import DECIDE, MANIPULATE
 FORMAT = "sadem.demos/1"
 SEARCH = "search/"
 """The search transitions' arrays are named ``search/actions``, ``search/obs/...``."""
-DEMONSTRATORS = ("scripted", "lookahead", "search")
+DEMONSTRATORS = ("scripted", "lookahead", "search", "corrections")
+SEARCHING = ("lookahead", "corrections")
+"""The demonstrators that search with :class:`~sadem.policies.lookahead.LookaheadPolicy`."""
 DECISIONS = "search"
 """The demonstrator of Decide-v0; the others act in Manipulate-v0."""
 SEED_BASE = 5_000_000
@@ -78,9 +90,10 @@ class DemonstrationConfig:
     policy: str = "scripted"
     keep: str = "success"
     candidates: int = 16
-    """Lookahead only: actions tried besides the scripted one at each searched step."""
+    """Lookahead and corrections: actions drawn besides the scripted one (and the
+    student's) at each searched step."""
     search_steps: int = 3
-    """Lookahead only: the steps of an episode at which it searches."""
+    """Lookahead and corrections: the first steps of an episode at which it searches."""
     keep_search: bool = False
     """Lookahead only: also keep the first step of every rollout of its search."""
     adhesive: bool = False
@@ -88,6 +101,8 @@ class DemonstrationConfig:
     observe_stiffness: bool = False
     """Manipulate-v0 only: the observations hold the object's ``softness`` too (for agents
     that observe it, e.g. the ``cpu-object-stiffness`` preset)."""
+    student: str | None = None
+    """Corrections only: the checkpoint of the agent that plays the episodes."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -100,6 +115,11 @@ class DemonstrationConfig:
             )
         if self.keep_search and self.policy != "lookahead":
             raise ValueError(f"keep_search needs the lookahead demonstrator, not {self.policy!r}")
+        if (self.student is None) == (self.policy == "corrections"):
+            raise ValueError(
+                "the corrections demonstrator, and only it, needs a student checkpoint; got "
+                f"policy={self.policy!r}, student={self.student!r}"
+            )
         if self.policy == DECISIONS and (
             self.adhesive or self.observe_stiffness or self.action_type != "mixed"
         ):
@@ -134,6 +154,23 @@ class Transitions:
 
     def __len__(self) -> int:
         return len(self.actions)
+
+    @classmethod
+    def concatenate(cls, parts: list[Transitions]) -> Transitions:
+        """``parts`` one after the other (each must hold the same observation keys)."""
+        if len(parts) == 1:
+            return parts[0]
+        keys = [sorted(p.obs) for p in parts]
+        if any(k != keys[0] for k in keys):
+            raise ValueError(f"transitions to pool have other observations: {keys}")
+        return cls(
+            {k: np.concatenate([p.obs[k] for p in parts]) for k in keys[0]},
+            {k: np.concatenate([p.next_obs[k] for p in parts]) for k in keys[0]},
+            *(
+                np.concatenate([getattr(p, n) for p in parts])
+                for n in ("actions", "rewards", "dones", "timeouts")
+            ),
+        )
 
     def extend(self, steps: list[Transition]) -> None:
         """Add ``steps`` (one concatenation per array, whatever their number)."""
@@ -305,25 +342,17 @@ def build_demonstrations(
         total=config.episodes,
         mininterval=0.5 if sys.stderr.isatty() else 60.0,
     )
+    student = _student(config)
     try:
         for i in bar:
-            episode = []
-            obs, _ = env.reset(seed=config.seed + i)
-            policy = _demonstrator(env, config, config.seed + i)
-            done = False
-            while not done:
-                action = np.asarray(policy.act(obs), dtype=np.float32)
-                next_obs, reward, terminated, truncated, info = env.step(action)
-                episode.append((obs, action, float(reward), next_obs, terminated, truncated))
-                obs, done = next_obs, terminated or truncated
+            kept, n_kept, search = _play(env, config, config.seed + i, student)
+            pending.extend(kept)
+            pending_search.extend(search)
             demos.episodes_played += 1
-            # A decision has no success flag: every searched decision is kept.
-            if config.keep == "all" or config.policy == DECISIONS or info["is_success"]:
-                pending.extend(episode)
-                demos.episodes_kept += 1
-            if isinstance(policy, LookaheadPolicy):
-                pending_search.extend(policy.transitions)
-            bar.set_postfix(kept=demos.episodes_kept, transitions=len(demos) + len(pending))
+            demos.episodes_kept += n_kept
+            bar.set_postfix(
+                kept=demos.episodes_kept, transitions=len(demos) + len(pending), refresh=False
+            )
             if demos.episodes_played % save_every == 0:
                 _flush(demos, pending, pending_search)
                 demos.save(path)
@@ -332,6 +361,83 @@ def build_demonstrations(
     _flush(demos, pending, pending_search)
     demos.save(path)
     return demos
+
+
+def _play(
+    env: gym.Env, config: DemonstrationConfig, seed: int, student: Policy | None
+) -> tuple[list[Transition], int, list[Transition]]:
+    """One scene: the transitions to keep, how many episodes (or corrected segments) they
+    are, and the lookahead's search transitions."""
+    obs, _ = env.reset(seed=seed)
+    if student is not None:
+        kept, segments = _corrected_episode(env, obs, config, seed, student)
+        return kept, segments, []
+    policy = _demonstrator(env, config, seed)
+    episode: list[Transition] = []
+    done = False
+    while not done:
+        action = np.asarray(policy.act(obs), dtype=np.float32)
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        episode.append((obs, action, float(reward), next_obs, terminated, truncated))
+        obs, done = next_obs, terminated or truncated
+    # A decision has no success flag: every searched decision is kept.
+    keep = config.keep == "all" or config.policy == DECISIONS or bool(info["is_success"])
+    search = policy.transitions if isinstance(policy, LookaheadPolicy) else []
+    return (episode if keep else []), int(keep), search
+
+
+def _corrected_episode(
+    env: gym.Env,
+    obs: dict[str, np.ndarray],
+    config: DemonstrationConfig,
+    seed: int,
+    student: Policy,
+) -> tuple[list[Transition], int]:
+    """The student plays the scene; at each of its first ``search_steps`` steps the
+    lookahead searches from where it stands and its best rollout is kept if it succeeds
+    (every best rollout with ``keep="all"``)."""
+    teacher = LookaheadPolicy(env.unwrapped, candidates=config.candidates, seed=seed)
+    kept: list[Transition] = []
+    segments, step, done = 0, 0, False
+    while not done:
+        action = np.asarray(student.act(obs), dtype=np.float32)
+        if step < config.search_steps:
+            result = teacher.search(obs, also=[action])
+            if result.outcome.success or config.keep == "all":
+                kept.extend(result.rollout)
+                segments += 1
+        obs, _, terminated, truncated, _ = env.step(action)
+        done, step = terminated or truncated, step + 1
+    return kept, segments
+
+
+def _student(config: DemonstrationConfig) -> Policy | None:
+    """The corrections' student, checked against the scenes it will play."""
+    if config.student is None:
+        return None
+    from sadem.agents.checkpoint import load_low_level, require_level
+    from sadem.policies.checkpoint import checkpoint_policy
+
+    checkpoint = load_low_level(config.student)
+    require_level(checkpoint, "low")
+    needs = checkpoint.env_kwargs()
+    recorded = {
+        "n_object_points": config.n_object_points,
+        "n_env_points": config.n_env_points,
+        "observe_stiffness": config.observe_stiffness,
+        "action_mode": "point",
+    }
+    diff = [
+        f"{k}={needs[k]!r} (the build has {recorded[k]!r})"
+        for k in recorded
+        if needs[k] != recorded[k]
+    ]
+    if diff:
+        raise ValueError(
+            f"student {config.student} needs {', '.join(diff)}; build with its settings "
+            "(--n-object-points, --n-env-points, --observe-stiffness; a point-action preset)"
+        )
+    return checkpoint_policy(checkpoint.model)
 
 
 def _make_env(config: DemonstrationConfig) -> gym.Env:

@@ -90,9 +90,9 @@ def _transitions(path: Path, run: RunConfig, agent: AgentConfig, search: bool) -
     return kept
 
 
-def demonstration_buffer(model: Any, path: Path, run: RunConfig, agent: AgentConfig) -> Any:
-    """A replay buffer of ``model``'s kind holding the demonstrations of ``path``."""
-    demos = _transitions(path, run, agent, search=False)
+def demonstration_buffer(model: Any, paths: list[Path], run: RunConfig, agent: AgentConfig) -> Any:
+    """A replay buffer of ``model``'s kind holding the demonstrations of ``paths``."""
+    demos = Transitions.concatenate([_transitions(p, run, agent, search=False) for p in paths])
     if agent.algorithm == "td3":
         from stable_baselines3.common.buffers import DictReplayBuffer
 
@@ -198,17 +198,18 @@ def train(
             changes.append({"steps": done, **change})
     else:
         model = make_model(agent, env, seed=run.seed, tensorboard_log=tb)
-        if agent.demo_ratio > 0.0 and run.demos is None:
+        if agent.demo_ratio > 0.0 and not run.demo_files():
             raise ValueError("demo_ratio > 0 needs demonstrations (--demos FILE)")
         if init_from is not None:
             config["init_from"] = load_networks(model, init_from, run.preset)
         if run.search_data:
             config["search_transitions"] = add_search_transitions(
-                model, Path(run.demos), run, agent
+                model, Path(run.demo_files()[0]), run, agent
             )
         done = 0
-    if run.demos is not None:
-        model.set_demonstrations(demonstration_buffer(model, Path(run.demos), run, agent))
+    if run.demo_files():
+        paths = [Path(p) for p in run.demo_files()]
+        model.set_demonstrations(demonstration_buffer(model, paths, run, agent))
     run_dir.mkdir(parents=True, exist_ok=True)
     if changes:
         config["changes"] = changes

@@ -56,8 +56,9 @@ class RunConfig:
     eval_every: int = 10_000
     eval_episodes: int = 20
     env: str = MANIPULATE
-    demos: str | None = None
-    """A demonstration file (``sadem demos build``) sampled with the online data."""
+    demos: str | list[str] | None = None
+    """A demonstration file (``sadem demos build``) sampled with the online data, or a list
+    of them (their transitions pooled)."""
     search_data: bool = False
     """Start the online replay buffer with the demonstration file's search transitions
     (a lookahead build with ``keep_search``)."""
@@ -73,15 +74,21 @@ class RunConfig:
         for name in ("eval_every", "eval_episodes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.search_data and (self.demos is None or self.n_envs != 1):
+        if self.search_data and (len(self.demo_files()) != 1 or self.n_envs != 1):
             raise ValueError(
-                f"search_data needs a demonstration file and n_envs=1, got demos={self.demos!r}, "
-                f"n_envs={self.n_envs}"
+                f"search_data needs one demonstration file and n_envs=1, got "
+                f"demos={self.demos!r}, n_envs={self.n_envs}"
             )
         if self.ablation is not None:
             check_choice("ablation", self.ablation, ABLATIONS)
             if self.env != DECIDE:
                 raise ValueError(f"ablation {self.ablation!r} applies to {DECIDE} runs")
+
+    def demo_files(self) -> list[str]:
+        """The demonstration files, none, one or several."""
+        if self.demos is None:
+            return []
+        return [self.demos] if isinstance(self.demos, str) else list(self.demos)
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
