@@ -57,15 +57,23 @@
 # average) with 2000 warm-up steps instead of training from scratch.
 #
 #   bash scripts/train_low_level.sh cuboid-stiffness-from-single|train-stiffness-from-single
+#
+# single-corrections, cuboid-corrections, train-corrections: as SET-stiffness-from-single,
+# and the demonstrations pooled with the lookahead's corrections at the states the
+# shipped low_single reaches on 400 scenes of the set (sadem demos build --policy
+# corrections: DAgger's labelling, searched at every step of its episodes).
+#
+#   bash scripts/train_low_level.sh single-corrections|cuboid-corrections|train-corrections
 set -euo pipefail
-set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin|SET-stiffness|SET-stiffness-from-single (SET: single, cuboid, train; from-single: cuboid, train) [RUNS_DIR]}"
+set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin|SET-stiffness|SET-stiffness-from-single|SET-corrections (SET: single, cuboid, train; from-single: cuboid, train) [RUNS_DIR]}"
 runs="${2:-runs}"
 case "$set_name" in
-    cuboid-stiffness-from-single|train-stiffness-from-single|*-demos|*-lookahead|*-search|*-margin|*-stiffness)
+    cuboid-stiffness-from-single|train-stiffness-from-single|*-demos|*-lookahead|*-search|*-margin|*-stiffness|*-corrections)
         objects="${set_name%%-*}"
         kind="${set_name#*-}"
         kind="${kind%%-*}"
         extra=()
+        more_demos=()
         preset=cpu-object
         if [ "$kind" = search ]; then
             run_dir="$runs/low_${objects}_search"
@@ -81,16 +89,23 @@ case "$set_name" in
             if [ "$kind" = margin ]; then
                 extra=(--margin-weight 0.1)
             fi
-        elif [ "$kind" = stiffness ]; then
+        elif [ "$kind" = stiffness ] || [ "$kind" = corrections ]; then
             run_dir="$runs/low_${set_name//-/_}"
             demos="$runs/demos_${objects}_lookahead_stiffness.npz"
             sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
                 --policy lookahead --observe-stiffness --no-progress
             extra=(--margin-weight 0.1)
             preset=cpu-object-stiffness
+            single="$(python -c 'from sadem.agents.checkpoint import shipped_low_level; print(shipped_low_level("single"))')"
             if [ "$set_name" != "$objects-stiffness" ]; then
-                extra+=(--init-from "$(python -c 'from sadem.agents.checkpoint import shipped_low_level; print(shipped_low_level("single"))')"
-                    --learning-starts 2000)
+                extra+=(--init-from "$single" --learning-starts 2000)
+            fi
+            if [ "$kind" = corrections ]; then
+                corrections="$runs/demos_${objects}_corrections.npz"
+                sadem demos build --out "$corrections" --objects "$objects" --episodes 400 \
+                    --policy corrections --student "$single" --search-steps 10 \
+                    --observe-stiffness --seed 5100000 --no-progress
+                more_demos=("$corrections")
             fi
         else
             run_dir="$runs/low_${objects}_demos"
@@ -104,7 +119,7 @@ case "$set_name" in
             exec sadem train low --resume "$run_dir" "${flags[@]}"
         fi
         exec sadem train low --out "$run_dir" "${flags[@]}" --preset "$preset" \
-            --learning-rate 3e-4 --critic-updates-per-step 0.5 --demos "$demos" \
+            --learning-rate 3e-4 --critic-updates-per-step 0.5 --demos "$demos" "${more_demos[@]}" \
             --demo-ratio 0.5 --bc-weight 0.1 "${extra[@]}"
         ;;
 esac
@@ -112,7 +127,7 @@ case "$set_name" in
     single) objects=single; steps=500000; switch=127362 ;;
     cuboid) objects=cuboid; steps=1000000; switch=94193 ;;
     cuboid-from-single) objects=cuboid; steps=1000000; switch=0 ;;
-    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin / SET-stiffness (SET: single, cuboid, train) or cuboid-stiffness-from-single / train-stiffness-from-single" >&2; exit 2 ;;
+    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin / SET-stiffness (SET: single, cuboid, train) or cuboid-stiffness-from-single / train-stiffness-from-single / SET-corrections" >&2; exit 2 ;;
 esac
 run_dir="$runs/low_${set_name//-/_}"
 common=(--preset cpu --objects "$objects" --stiffness mixed --action-type mixed

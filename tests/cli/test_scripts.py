@@ -128,3 +128,24 @@ def test_train_high_level_object_variants_take_the_object_frame_preset(tmp_path)
     assert train_cmd[train_cmd.index("--demos") + 1] == demos
     assert train_cmd[train_cmd.index("--margin-weight") + 1] == "1.0"
     assert train_cmd[train_cmd.index("--preset") + 1] == "high-cpu-object"
+
+
+def test_train_low_level_corrections_pool_the_shipped_agents_corrections(tmp_path):
+    from sadem.agents.checkpoint import shipped_low_level
+
+    lookahead, corrections, train_cmd = _script_commands(
+        tmp_path, "train_low_level.sh", "single-corrections"
+    )
+    runs = tmp_path / "runs"
+    single = str(shipped_low_level("single"))
+    assert lookahead[lookahead.index("--policy") + 1] == "lookahead"
+    assert corrections[corrections.index("--policy") + 1] == "corrections"
+    assert corrections[corrections.index("--student") + 1] == single
+    assert "--observe-stiffness" in corrections
+    start = train_cmd.index("--demos") + 1
+    assert train_cmd[start : start + 2] == [
+        str(runs / "demos_single_lookahead_stiffness.npz"),
+        str(runs / "demos_single_corrections.npz"),
+    ]
+    assert train_cmd[train_cmd.index("--init-from") + 1] == single
+    assert train_cmd[train_cmd.index("--out") + 1] == str(runs / "low_single_corrections")
