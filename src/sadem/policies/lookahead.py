@@ -28,6 +28,7 @@ generator seeded with ``seed``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -119,9 +120,7 @@ class LookaheadPolicy:
             self._solved_episode = snapshot.episode
         return result.action
 
-    def search(
-        self, obs: dict[str, np.ndarray], also: list[np.ndarray] | tuple = ()
-    ) -> SearchResult:
+    def search(self, obs: dict[str, np.ndarray], also: Sequence[np.ndarray] = ()) -> SearchResult:
         """Search from the env's current state, whatever its step: the base action, then
         the actions ``also`` (e.g. a student's), then the drawn candidates; stops at the
         first rollout that succeeds. The env is restored to the state it was found in."""

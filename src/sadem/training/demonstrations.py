@@ -65,8 +65,6 @@ FORMAT = "sadem.demos/1"
 SEARCH = "search/"
 """The search transitions' arrays are named ``search/actions``, ``search/obs/...``."""
 DEMONSTRATORS = ("scripted", "lookahead", "search", "corrections")
-SEARCHING = ("lookahead", "corrections")
-"""The demonstrators that search with :class:`~sadem.policies.lookahead.LookaheadPolicy`."""
 DECISIONS = "search"
 """The demonstrator of Decide-v0; the others act in Manipulate-v0."""
 SEED_BASE = 5_000_000
@@ -329,6 +327,7 @@ def build_demonstrations(
         demos.config = config
     else:
         demos = Demonstrations(config, Transitions.empty(), Transitions.empty(), 0, 0)
+    student = _student(config)
     env = _make_env(config)
     pending: list[Transition] = []
     pending_search: list[Transition] = []
@@ -342,7 +341,6 @@ def build_demonstrations(
         total=config.episodes,
         mininterval=0.5 if sys.stderr.isatty() else 60.0,
     )
-    student = _student(config)
     try:
         for i in bar:
             kept, n_kept, search = _play(env, config, config.seed + i, student)

@@ -207,9 +207,9 @@ def train(
                 model, Path(run.demo_files()[0]), run, agent
             )
         done = 0
-    if run.demo_files():
-        paths = [Path(p) for p in run.demo_files()]
-        model.set_demonstrations(demonstration_buffer(model, paths, run, agent))
+    demo_paths = [Path(p) for p in run.demo_files()]
+    if demo_paths:
+        model.set_demonstrations(demonstration_buffer(model, demo_paths, run, agent))
     run_dir.mkdir(parents=True, exist_ok=True)
     if changes:
         config["changes"] = changes
