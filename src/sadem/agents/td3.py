@@ -929,15 +929,43 @@ class HybridTD3(DemonstrationBatches, TD3):
         q_all = self.critic(demo, proposed, features=features)  # (n_critics, n, M)
         chosen = features.gather(1, index[..., None].expand(-1, -1, features.shape[-1]))
         q_demo = self.critic(demo, actions[:, None, 1:], features=chosen)[:, :, 0]
-        selectable = self.policy.spec.clouds[self.policy.spec.selectable].points
-        points = batch.observations[selectable][:n_demo].float()  # (n, N_sel, 3)
-        centre = points.gather(1, index[..., None].expand(-1, -1, 3))  # (n, 1, 3)
-        far = (points - centre).norm(dim=-1) > self.margin_radius  # (n, N_sel)
-        bonus = self.margin * far[:, : q_all.shape[-1]].to(q_all.dtype)
+        far = ~self.near_demonstrated(batch, n_demo)[:, : q_all.shape[-1]]
+        bonus = self.margin * far.to(q_all.dtype)
         scores = q_all + bonus
         if demo.mask is not None:
             scores = scores.masked_fill(~demo.mask, float("-inf"))
         return (scores.max(dim=-1).values - q_demo).mean(dim=-1).sum()
+
+    def selection_loss(self, obs: CloudBatch, batch: HybridSamples, n_demo: int) -> th.Tensor:
+        """Minus the log-probability that each twin critic's selection softmax (Eq. 3,
+        ``softmax(lambda q_i)``, every point at the actor's parameters and the demonstrated
+        point at its demonstrated action) puts on the points within ``margin_radius`` of
+        the demonstrated point, for the first ``n_demo`` samples; summed over the critics.
+        The supervised step of imitation (:mod:`sadem.training.imitation`): it teaches the
+        critic to select where the demonstrator acted, whatever the values' scale."""
+        demo = CloudBatch(*(_head(field, n_demo) for field in obs))
+        actions = batch.actions[:n_demo]
+        index = actions[:, :1].round().long()  # (n, 1)
+        with th.no_grad():
+            proposed = self.actor(demo)  # (n, M, P)
+        params = proposed.scatter(
+            1, index[..., None].expand(-1, -1, proposed.shape[-1]), actions[:, None, 1:]
+        )
+        logits = self.policy.softmax_lambda * self.critic(demo, params)  # (n_critics, n, M)
+        if demo.mask is not None:
+            logits = logits.masked_fill(~demo.mask, float("-inf"))
+        near = self.near_demonstrated(batch, n_demo)[:, : logits.shape[-1]]
+        log_p = th.log_softmax(logits, dim=-1)
+        return -th.logsumexp(log_p.masked_fill(~near, float("-inf")), dim=-1).mean(-1).sum()
+
+    def near_demonstrated(self, batch: HybridSamples, n: int) -> th.Tensor:
+        """``(n, N_sel)``: the selectable points within ``margin_radius`` of the chosen
+        point of each of the first ``n`` samples (itself included)."""
+        selectable = self.policy.spec.clouds[self.policy.spec.selectable].points
+        points = batch.observations[selectable][:n].float()  # (n, N_sel, 3)
+        index = batch.actions[:n, :1].round().long()
+        centre = points.gather(1, index[..., None].expand(-1, -1, 3))  # (n, 1, 3)
+        return (points - centre).norm(dim=-1) <= self.margin_radius
 
 
 def _head(value: Any, n: int) -> Any:

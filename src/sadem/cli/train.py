@@ -1,8 +1,9 @@
-"""``sadem train low``."""
+"""``sadem train low``, ``sadem train high`` and ``sadem train imitate``."""
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from sadem.cli.args import non_negative_int, positive_float, positive_int
@@ -82,6 +83,41 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     )
     _run_flags(high)
     high.set_defaults(func=_train, level="high")
+    imitate = sub.add_parser(
+        "imitate",
+        help="train the low-level agent on demonstrations alone (no env steps)",
+        description="Behaviour cloning of the actor and the selection softmax's likelihood "
+        "of the demonstrated points on the critics (DAgger's supervised step), on pooled "
+        "demonstration files; writes a run directory whose checkpoint sadem eval low, "
+        "sadem demos build --student and sadem train low --init-from take.",
+    )
+    imitate.add_argument("--out", type=Path, required=True, help="run directory (new)")
+    imitate.add_argument(
+        "--demos", type=Path, nargs="+", required=True, metavar="FILE", help="pooled files"
+    )
+    imitate.add_argument(
+        "--preset", default="cpu-object-stiffness", help="a per-point low-level preset"
+    )
+    for name, text in RUN_FLAGS.items():
+        imitate.add_argument(f"--{name.replace('_', '-')}", default=None, help=text)
+    imitate.add_argument(
+        "--init-from", type=Path, default=None, metavar="CHECKPOINT", help="start networks"
+    )
+    imitate.add_argument("--updates", type=positive_int, default=30_000)
+    imitate.add_argument("--batch-size", type=positive_int, default=64)
+    imitate.add_argument("--learning-rate", type=positive_float, default=3e-4)
+    imitate.add_argument(
+        "--selection-weight",
+        type=float,
+        default=1.0,
+        help="weight of the critics' selection term against behaviour cloning",
+    )
+    imitate.add_argument(
+        "--eval-every", type=positive_int, default=5_000, help="updates between agreement checks"
+    )
+    imitate.add_argument("--seed", type=non_negative_int, default=0)
+    imitate.add_argument("--no-progress", action="store_true", help="no progress bar")
+    imitate.set_defaults(func=_imitate)
 
 
 def _run_flags(low: argparse.ArgumentParser) -> None:
@@ -266,4 +302,34 @@ def _train(args: argparse.Namespace) -> int:
         overrides=given,
     )
     print(f"run saved in {run_dir}")
+    return 0
+
+
+def _imitate(args: argparse.Namespace) -> int:
+    from sadem.training.imitation import ImitationConfig, imitate
+    from sadem.training.run import RunConfig
+
+    scene = {k: getattr(args, k) for k in RUN_FLAGS if getattr(args, k) is not None}
+    run = RunConfig(
+        preset=args.preset,
+        demos=[str(p) for p in args.demos],
+        seed=args.seed,
+        eval_every=0,
+        **{"layout": "fixed", **scene},
+    )
+    config = ImitationConfig(
+        updates=args.updates,
+        batch_size=args.batch_size,
+        learning_rate=args.learning_rate,
+        selection_weight=args.selection_weight,
+        eval_every=args.eval_every,
+        seed=args.seed,
+    )
+    imitate(run, args.out, config, init_from=args.init_from, progress=not args.no_progress)
+    record = json.loads((args.out / "imitation.jsonl").read_text().splitlines()[-1])
+    print(
+        f"imitation saved in {args.out}: on the held-out transitions the greedy point lies "
+        f"within 1 cm of the demonstrated one in {record['point_within_1cm']:.0%}, the "
+        f"direction's cosine {record['direction_cos']:.3f}"
+    )
     return 0
