@@ -11,7 +11,7 @@ from sadem.agents.checkpoint import load_low_level
 from sadem.agents.config import get_preset, make_model
 from sadem.cli import main
 from sadem.training.demonstrations import DemonstrationConfig, build_demonstrations
-from sadem.training.imitation import ImitationConfig, agreement, imitate
+from sadem.training.imitation import ImitationConfig, agreement, differs_from_scripted, imitate
 from sadem.training.loop import demonstration_buffer
 from sadem.training.run import RunConfig, make_vec
 
@@ -90,3 +90,23 @@ def test_imitation_refuses_what_it_cannot_train(demos, tmp_path):
     with pytest.raises(ValueError, match="updates must be positive, got 0"):
         ImitationConfig(updates=0)
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_the_corrections_are_the_actions_the_scripted_strategies_would_not_take(demos, tmp_path):
+    env = make_vec(RunConfig(preset="cpu"), CPU, seed=0)
+    model = make_model(CPU, env, seed=0)
+    env.close()
+    buffer = demonstration_buffer(model, [demos], RunConfig(), CPU)
+    assert not differs_from_scripted(buffer).any()  # scripted demonstrations, float16 clouds
+    buffer.actions[0, 0, 1:] = -buffer.actions[0, 0, 1:]  # the opposite push
+    buffer.actions[1, 0, 0] = (buffer.actions[1, 0, 0] + 64) % 128  # another point
+    assert differs_from_scripted(buffer).tolist()[:3] == [True, True, False]
+    with pytest.raises(ValueError, match="no demonstrated action differs"):
+        imitate(
+            RunConfig(preset="cpu", demos=str(demos)),
+            tmp_path / "c",
+            ImitationConfig(correction_share=0.5, batch_size=8),
+            progress=False,
+        )
+    with pytest.raises(ValueError, match="need 0 <= correction_share <= 1, got 2"):
+        ImitationConfig(correction_share=2.0)

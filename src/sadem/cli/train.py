@@ -115,6 +115,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     imitate.add_argument(
         "--eval-every", type=positive_int, default=5_000, help="updates between agreement checks"
     )
+    imitate.add_argument(
+        "--correction-share",
+        type=float,
+        default=0.0,
+        help="share of every batch drawn from the transitions whose demonstrated action is "
+        "not the scripted strategies' (default 0: every transition alike)",
+    )
     imitate.add_argument("--seed", type=non_negative_int, default=0)
     imitate.add_argument("--no-progress", action="store_true", help="no progress bar")
     imitate.set_defaults(func=_imitate)
@@ -324,6 +331,7 @@ def _imitate(args: argparse.Namespace) -> int:
         selection_weight=args.selection_weight,
         eval_every=args.eval_every,
         seed=args.seed,
+        correction_share=args.correction_share,
     )
     imitate(run, args.out, config, init_from=args.init_from, progress=not args.no_progress)
     record = json.loads((args.out / "imitation.jsonl").read_text().splitlines()[-1])

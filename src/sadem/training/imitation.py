@@ -40,6 +40,7 @@ from sadem.agents.checkpoint import save_checkpoint, write_latest
 from sadem.agents.config import AgentConfig, get_preset, make_model
 from sadem.core.io import atomic_write_text
 from sadem.core.provenance import versions
+from sadem.policies.scripted import ScriptedPolicy
 from sadem.training.loop import demonstration_buffer, load_networks
 from sadem.training.run import CONFIG, MANIPULATE, RunConfig, make_vec
 
@@ -59,6 +60,10 @@ class ImitationConfig:
     """Share of the transitions kept out of the updates to measure agreement on."""
     eval_every: int = 5_000
     seed: int = 0
+    correction_share: float = 0.0
+    """Share of every batch drawn from the transitions whose demonstrated action is not
+    the scripted strategies' at the same state (:func:`differs_from_scripted`); 0: every
+    row alike."""
 
     def __post_init__(self) -> None:
         for name in ("updates", "batch_size", "eval_every"):
@@ -69,6 +74,30 @@ class ImitationConfig:
                 f"need 0 < held_out < 1 and selection_weight >= 0, got {self.held_out}, "
                 f"{self.selection_weight}"
             )
+        if not 0.0 <= self.correction_share <= 1.0:
+            raise ValueError(f"need 0 <= correction_share <= 1, got {self.correction_share}")
+
+
+def differs_from_scripted(buffer: Any) -> np.ndarray:
+    """``(n,)``: the buffer's transitions whose action is not the scripted strategies' at
+    the same state: another point (farther than 1 cm) or a direction turned by more than
+    8 degrees (the stored clouds are float16, so equal actions are compared loosely)."""
+    policy = ScriptedPolicy()
+    spaces = buffer.observation_space.spaces
+    n = buffer.size()
+    differs = np.zeros(n, dtype=bool)
+    for row in range(n):
+        obs = {
+            k: np.asarray(v[row, 0], dtype=spaces[k].dtype).reshape(spaces[k].shape)
+            for k, v in buffer.observations.items()
+        }
+        scripted = np.asarray(policy.act(obs), dtype=np.float64)
+        label = np.asarray(buffer.actions[row, 0], dtype=np.float64)
+        points = obs["object_points"]
+        apart = np.linalg.norm(points[int(round(scripted[0]))] - points[int(round(label[0]))])
+        cos = scripted[1:] @ label[1:] / (np.linalg.norm(scripted[1:]) * np.linalg.norm(label[1:]))
+        differs[row] = apart > 0.01 or cos < np.cos(np.radians(8.0))
+    return differs
 
 
 @th.no_grad()
@@ -133,6 +162,13 @@ def imitate(
         )
     held_out, rows = buffer._get_samples(rows[:n_held_out]), rows[n_held_out:]  # noqa: SLF001
     record["transitions"] = {"updates": len(rows), "held_out": n_held_out}
+    corrections = np.empty(0, dtype=np.int64)
+    if config.correction_share > 0.0:
+        corrections = rows[differs_from_scripted(buffer)[rows]]
+        record["transitions"]["not_scripted"] = len(corrections)
+        if not len(corrections):
+            raise ValueError("no demonstrated action differs from the scripted strategies'")
+    n_corrections = round(config.correction_share * config.batch_size)
     for optimizer in (model.actor.optimizer, model.critic.optimizer):
         for group in optimizer.param_groups:
             group["lr"] = config.learning_rate
@@ -143,7 +179,10 @@ def imitate(
     for update in tqdm(
         range(1, config.updates + 1), desc="imitation", disable=not progress, mininterval=2
     ):
-        batch = buffer._get_samples(rng.choice(rows, config.batch_size))  # noqa: SLF001
+        drawn = rng.choice(rows, config.batch_size - n_corrections)
+        if n_corrections:
+            drawn = np.concatenate([rng.choice(corrections, n_corrections), drawn])
+        batch = buffer._get_samples(drawn)  # noqa: SLF001
         obs = model.policy.batch(batch.observations, batch.geometry)
 
         critic_loss = config.selection_weight * model.selection_loss(obs, batch, config.batch_size)
