@@ -75,3 +75,29 @@ def test_search_tries_the_given_actions_and_returns_the_whole_rollout(env):
     assert not any(ends)
     for earlier, later in zip(result.rollout, result.rollout[1:], strict=False):
         assert earlier[3] is later[0]  # one step's next observation is the next one's
+
+
+def test_outcomes_rank_successes_by_speed_and_failures_by_distance():
+    from sadem.policies.lookahead import RolloutOutcome
+
+    fast, slow = RolloutOutcome(True, 0.02, 2), RolloutOutcome(True, 0.01, 5)
+    near, far = RolloutOutcome(False, 0.03, 2), RolloutOutcome(False, 0.2, 9)
+    assert fast.better_than(slow) and not slow.better_than(fast)
+    assert slow.better_than(near) and near.better_than(far) and far.better_than(None)
+    assert RolloutOutcome(False, 0.03, 9).better_than(RolloutOutcome(False, 0.04, 1))
+
+
+def test_an_exhaustive_search_tries_every_candidate_and_keeps_the_fastest_success(env):
+    for seed in SEEDS:
+        obs, _ = env.reset(seed=seed)
+        first = LookaheadPolicy(env.unwrapped, candidates=6, seed=1)
+        found = first.search(obs)
+        if found.outcome.success:
+            break
+    exhaustive = LookaheadPolicy(env.unwrapped, candidates=6, seed=1, exhaustive=True)
+    before = _state(env)
+    best = exhaustive.search(obs)
+    np.testing.assert_array_equal(_state(env), before)
+    assert exhaustive.rollouts == 7 >= first.rollouts
+    assert best.outcome.success and best.outcome.steps <= found.outcome.steps
+    assert len(best.rollout) == best.outcome.steps

@@ -370,3 +370,9 @@ def test_demonstration_files_are_pooled(demos):
     assert RunConfig(demos=[str(demos), str(demos)]).demo_files() == [str(demos)] * 2
     with pytest.raises(ValueError, match="search_data needs one demonstration file"):
         RunConfig(demos=[str(demos), str(demos)], search_data=True)
+
+
+def test_only_the_searching_demonstrators_search_exhaustively():
+    with pytest.raises(ValueError, match="exhaustive applies to the lookahead and corrections"):
+        DemonstrationConfig(exhaustive=True)
+    assert DemonstrationConfig(policy="lookahead", exhaustive=True).exhaustive

@@ -59,6 +59,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="corrections: the low-level checkpoint that plays the episodes",
     )
     build.add_argument(
+        "--exhaustive",
+        action="store_true",
+        help="lookahead, corrections: try every candidate and keep the best rollout (a "
+        "success in the fewest steps), not the first that succeeds",
+    )
+    build.add_argument(
         "--keep-search",
         action="store_true",
         help="lookahead: also keep the first step of every rollout of its search (the "
@@ -100,6 +106,7 @@ def _build(args: argparse.Namespace) -> int:
         search_steps=args.search_steps,
         keep=args.keep,
         keep_search=args.keep_search,
+        exhaustive=args.exhaustive,
         adhesive=args.adhesive,
         observe_stiffness=args.observe_stiffness,
         student=None if args.student is None else str(args.student),

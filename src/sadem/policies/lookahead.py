@@ -4,7 +4,10 @@
 simulator it acts in. At each of the first ``search_steps`` steps of an episode it
 snapshots the env, tries the base policy's action and ``candidates`` others, follows
 each with the base policy to the end of the episode, and returns the first action
-whose rollout succeeds, else the one whose rollout ends nearest the target. This is
+whose rollout succeeds, else the one whose rollout ends nearest the target. With
+``exhaustive`` it tries every candidate and returns the best: a success in the fewest
+steps, else the nearest end (the first-success rule labels nine states in ten with the
+base action, since that is tried first). This is
 the rollout algorithm of approximate dynamic programming (Bertsekas, *Rollout,
 Policy Iteration, and Distributed Reinforcement Learning*, 2020, ch. 2): because the
 base action is always a candidate and the simulator is deterministic from a snapshot,
@@ -49,9 +52,16 @@ class RolloutOutcome(NamedTuple):
     success: bool
     distance: float
     """Mean point distance to the target at the end (m); 1.0 when the object was lost."""
+    steps: int
+    """Steps from the snapshot to the episode's end."""
 
     def better_than(self, other: RolloutOutcome | None) -> bool:
-        return other is None or (self.success, -self.distance) > (other.success, -other.distance)
+        """A success beats a failure, a success in fewer steps a slower one, and between
+        failures (or equally fast successes) the nearer end wins."""
+        return other is None or self._key() > other._key()
+
+    def _key(self) -> tuple[bool, int, float]:
+        return self.success, -self.steps if self.success else 0, -self.distance
 
 
 class SearchResult(NamedTuple):
@@ -77,6 +87,8 @@ class LookaheadPolicy:
         local_angle: the largest turn (rad) of a local candidate's direction.
         seed: the candidates' generator.
         record: keep every rollout's first step in :attr:`transitions`.
+        exhaustive: try every candidate and take the best rollout, instead of the first
+            that succeeds.
     """
 
     def __init__(
@@ -88,6 +100,7 @@ class LookaheadPolicy:
         local_angle: float = 0.5,
         seed: int = 0,
         record: bool = False,
+        exhaustive: bool = False,
     ) -> None:
         if not isinstance(env, ManipulateEnv):
             raise TypeError(
@@ -108,6 +121,7 @@ class LookaheadPolicy:
         self.rollouts = 0
         """Rollouts run so far (a measure of the search's cost)."""
         self.record = record
+        self.exhaustive = exhaustive
         self.transitions: list[Transition] = []
         """With ``record``: the first step of every rollout run so far."""
 
@@ -123,7 +137,8 @@ class LookaheadPolicy:
     def search(self, obs: dict[str, np.ndarray], also: Sequence[np.ndarray] = ()) -> SearchResult:
         """Search from the env's current state, whatever its step: the base action, then
         the actions ``also`` (e.g. a student's), then the drawn candidates; stops at the
-        first rollout that succeeds. The env is restored to the state it was found in."""
+        first rollout that succeeds (unless ``exhaustive``). The env is restored to the
+        state it was found in."""
         snapshot = self.env.snapshot()
         base_action = np.asarray(self.base.act(obs), dtype=np.float32)
         tried = [base_action, *(np.asarray(a, np.float32) for a in also)]
@@ -132,7 +147,7 @@ class LookaheadPolicy:
             outcome, rollout = self._rollout(snapshot, obs, action)
             if outcome.better_than(None if best is None else best.outcome):
                 best = SearchResult(action, outcome, rollout)
-            if outcome.success:
+            if outcome.success and not self.exhaustive:
                 break
         self.env.restore(snapshot)
         assert best is not None  # the base action is always tried
@@ -155,7 +170,7 @@ class LookaheadPolicy:
         if self.record:
             self.transitions.append(steps[0])
         distance = 1.0 if info["out_of_bounds"] else float(info["distance"])
-        return RolloutOutcome(bool(info["is_success"]), distance), steps
+        return RolloutOutcome(bool(info["is_success"]), distance, len(steps)), steps
 
     def _candidates(self, obs: dict[str, np.ndarray], base_action: np.ndarray) -> list:
         points = np.asarray(obs["object_points"], dtype=np.float64)

@@ -94,6 +94,9 @@ class DemonstrationConfig:
     """Lookahead and corrections: the first steps of an episode at which it searches."""
     keep_search: bool = False
     """Lookahead only: also keep the first step of every rollout of its search."""
+    exhaustive: bool = False
+    """Lookahead and corrections: try every candidate and keep the best rollout (a
+    success in the fewest steps) instead of the first that succeeds."""
     adhesive: bool = False
     """Recorded in the successive-adhesive env (no return between steps)."""
     observe_stiffness: bool = False
@@ -113,6 +116,10 @@ class DemonstrationConfig:
             )
         if self.keep_search and self.policy != "lookahead":
             raise ValueError(f"keep_search needs the lookahead demonstrator, not {self.policy!r}")
+        if self.exhaustive and self.policy not in ("lookahead", "corrections"):
+            raise ValueError(
+                f"exhaustive applies to the lookahead and corrections, not {self.policy!r}"
+            )
         if (self.student is None) == (self.policy == "corrections"):
             raise ValueError(
                 "the corrections demonstrator, and only it, needs a student checkpoint; got "
@@ -296,6 +303,7 @@ def _demonstrator(env: gym.Env, config: DemonstrationConfig, seed: int) -> Polic
             search_steps=config.search_steps,
             seed=seed,
             record=config.keep_search,
+            exhaustive=config.exhaustive,
         )
     return ScriptedPolicy()
 
@@ -394,7 +402,9 @@ def _corrected_episode(
     """The student plays the scene; at each of its first ``search_steps`` steps the
     lookahead searches from where it stands and its best rollout is kept if it succeeds
     (every best rollout with ``keep="all"``)."""
-    teacher = LookaheadPolicy(env.unwrapped, candidates=config.candidates, seed=seed)
+    teacher = LookaheadPolicy(
+        env.unwrapped, candidates=config.candidates, seed=seed, exhaustive=config.exhaustive
+    )
     kept: list[Transition] = []
     segments, step, done = 0, 0, False
     while not done:
