@@ -3,7 +3,7 @@
 DAgger's supervised step (Ross, Gordon and Bagnell 2011). With the lookahead's
 corrections at the states a student reaches (``sadem demos build --policy corrections
 --student CHECKPOINT``) it closes DAgger's loop: imitate, let the result play and be
-corrected, pool the files, imitate again (``scripts/train_low_level.sh single-dagger``).
+corrected (``--student RUN_DIR/checkpoints/model_0.zip``), pool the files, imitate again.
 
 Each update draws a batch of demonstrated transitions (the pooled files, less a held-out
 tenth) and takes two terms:
