@@ -41,8 +41,7 @@
 #   bash scripts/train_low_level.sh single-search|cuboid-search|train-search
 #
 # single-margin, cuboid-margin, train-margin: as SET-lookahead, plus DQfD's large-margin
-# term on the critics for the demonstration half of every batch, at weight 0.1 (the
-# shipped low_single: single-margin's 40 000-step checkpoint).
+# term on the critics for the demonstration half of every batch, at weight 0.1.
 #
 #   bash scripts/train_low_level.sh single-margin|cuboid-margin|train-margin
 #
@@ -64,9 +63,49 @@
 # corrections: DAgger's labelling, searched at every step of its episodes).
 #
 #   bash scripts/train_low_level.sh single-corrections|cuboid-corrections|train-corrections
+#
+# single-imitation, cuboid-imitation, train-imitation: imitation first, then RL. The
+# lookahead's demonstrations (as SET-stiffness); a student imitating them (sadem train imitate, 10 000
+# updates); the lookahead's corrections at the states that student reaches on 400 scenes
+# (one DAgger round); a second student imitating both files; then SET-corrections' RL
+# recipe started from the second student, with both files as its demonstrations.
+#
+#   bash scripts/train_low_level.sh single-imitation|cuboid-imitation|train-imitation
 set -euo pipefail
-set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin|SET-stiffness|SET-stiffness-from-single|SET-corrections (SET: single, cuboid, train; from-single: cuboid, train) [RUNS_DIR]}"
+set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin|SET-stiffness|SET-stiffness-from-single|SET-corrections|SET-imitation (SET: single, cuboid, train; from-single: cuboid, train) [RUNS_DIR]}"
 runs="${2:-runs}"
+rl_flags=(--stiffness mixed --action-type mixed --layout fixed --seed 0 --n-envs 1
+    --checkpoint-every 5000 --eval-every 10000 --eval-episodes 50 --total-steps 500000)
+rl_recipe=(--learning-rate 3e-4 --critic-updates-per-step 0.5 --demo-ratio 0.5 --bc-weight 0.1)
+case "$set_name" in
+    *-imitation)
+        objects="${set_name%%-*}"
+        run_dir="$runs/low_${objects}_imitation"
+        if [ -f "$run_dir/latest.json" ]; then
+            exec sadem train low --resume "$run_dir" --objects "$objects" "${rl_flags[@]}"
+        fi
+        demos="$runs/demos_${objects}_lookahead_stiffness.npz"
+        corrections="$runs/demos_${objects}_corrections_student0.npz"
+        students=("$runs/imitation_${objects}_0" "$runs/imitation_${objects}_1")
+        imitate() {  # OUT FILE...: a student, unless OUT holds one already
+            local out="$1"
+            shift
+            [ -f "$out/checkpoints/model_0.zip" ] || sadem train imitate --out "$out" \
+                --objects "$objects" --demos "$@" --updates 10000 --eval-every 2500 --no-progress
+        }
+        sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
+            --policy lookahead --observe-stiffness --no-progress
+        imitate "${students[0]}" "$demos"
+        sadem demos build --out "$corrections" --objects "$objects" --episodes 400 \
+            --policy corrections --student "${students[0]}/checkpoints/model_0.zip" \
+            --search-steps 10 --observe-stiffness --seed 5100000 --no-progress
+        imitate "${students[1]}" "$demos" "$corrections"
+        exec sadem train low --out "$run_dir" --objects "$objects" "${rl_flags[@]}" \
+            --preset cpu-object-stiffness "${rl_recipe[@]}" --margin-weight 0.1 \
+            --demos "$demos" "$corrections" \
+            --init-from "${students[1]}/checkpoints/model_0.zip" --learning-starts 2000
+        ;;
+esac
 case "$set_name" in
     cuboid-stiffness-from-single|train-stiffness-from-single|*-demos|*-lookahead|*-search|*-margin|*-stiffness|*-corrections)
         objects="${set_name%%-*}"
@@ -112,22 +151,18 @@ case "$set_name" in
             demos="$runs/demos_${objects}.npz"
             sadem demos build --out "$demos" --objects "$objects" --episodes 2000 --no-progress
         fi
-        flags=(--objects "$objects" --stiffness mixed --action-type mixed --layout fixed --seed 0
-            --n-envs 1 --checkpoint-every 5000 --eval-every 10000 --eval-episodes 50
-            --total-steps 500000)
         if [ -f "$run_dir/latest.json" ]; then
-            exec sadem train low --resume "$run_dir" "${flags[@]}"
+            exec sadem train low --resume "$run_dir" --objects "$objects" "${rl_flags[@]}"
         fi
-        exec sadem train low --out "$run_dir" "${flags[@]}" --preset "$preset" \
-            --learning-rate 3e-4 --critic-updates-per-step 0.5 --demos "$demos" "${more_demos[@]}" \
-            --demo-ratio 0.5 --bc-weight 0.1 "${extra[@]}"
+        exec sadem train low --out "$run_dir" --objects "$objects" "${rl_flags[@]}" \
+            --preset "$preset" "${rl_recipe[@]}" --demos "$demos" "${more_demos[@]}" "${extra[@]}"
         ;;
 esac
 case "$set_name" in
     single) objects=single; steps=500000; switch=127362 ;;
     cuboid) objects=cuboid; steps=1000000; switch=94193 ;;
     cuboid-from-single) objects=cuboid; steps=1000000; switch=0 ;;
-    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin / SET-stiffness (SET: single, cuboid, train) or cuboid-stiffness-from-single / train-stiffness-from-single / SET-corrections" >&2; exit 2 ;;
+    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin / SET-stiffness (SET: single, cuboid, train) or cuboid-stiffness-from-single / train-stiffness-from-single / SET-corrections / SET-imitation" >&2; exit 2 ;;
 esac
 run_dir="$runs/low_${set_name//-/_}"
 common=(--preset cpu --objects "$objects" --stiffness mixed --action-type mixed
