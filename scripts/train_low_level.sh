@@ -65,10 +65,11 @@
 #   bash scripts/train_low_level.sh single-corrections|cuboid-corrections|train-corrections
 #
 # single-imitation, cuboid-imitation, train-imitation: imitation first, then RL. The
-# lookahead's demonstrations (as SET-stiffness); a student imitating them (sadem train imitate, 10 000
-# updates); the lookahead's corrections at the states that student reaches on 400 scenes
-# (one DAgger round); a second student imitating both files; then SET-corrections' RL
-# recipe started from the second student, with both files as its demonstrations.
+# lookahead's demonstrations (as SET-stiffness); a student imitating them (sadem train
+# imitate, 10 000 updates); the lookahead's corrections at the states that student reaches
+# on 400 scenes (one DAgger round); a second student imitating both files; then
+# SET-corrections' RL recipe started from the second student, with both files as its
+# demonstrations.
 #
 #   bash scripts/train_low_level.sh single-imitation|cuboid-imitation|train-imitation
 set -euo pipefail
