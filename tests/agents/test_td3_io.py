@@ -419,4 +419,4 @@ def test_a_resume_keeps_the_saved_settings_unless_a_flag_is_given(tmp_path):
 
 def test_shipped_single_agent_is_a_weight_average():
     loaded = load_checkpoint(shipped_low_level("single"), "cpu-object-stiffness")
-    assert loaded.meta.averaged_from == [f"model_{k}0000.zip" for k in range(11, 21)]
+    assert loaded.meta.averaged_from == [f"model_{k}.zip" for k in range(20000, 70001, 5000)]
