@@ -43,10 +43,11 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
 
 
 def test_shipped_checkpoints_load_with_their_presets():
-    for name, preset in (("single", "cpu-object-stiffness"), ("cuboid", "cpu-object")):
-        loaded = load_checkpoint(shipped_low_level(name), preset)
-        assert loaded.meta.trained_on["objects"] == name
-        assert isinstance(loaded.model, HybridTD3)
+    loaded = load_checkpoint(shipped_low_level("single"), "cpu-object-stiffness")
+    assert loaded.meta.trained_on["objects"] == "single"
+    assert isinstance(loaded.model, HybridTD3)
+    # The cuboid set has no agent of its own: it takes the single-object one.
+    assert shipped_low_level("cuboid") == shipped_low_level("single")
 
 
 def test_averaged_checkpoints_hold_the_mean_weights_and_name_their_sources(tmp_path):
