@@ -69,7 +69,10 @@
 # imitate, 10 000 updates); the lookahead's corrections at the states that student reaches
 # on 400 scenes (one DAgger round); a second student imitating both files; then
 # SET-corrections' RL recipe started from the second student, with both files as its
-# demonstrations.
+# demonstrations. The shipped low_single is this RL step's 20-70 k weight average started
+# from a student of five files instead (the lookahead's, and corrections of three earlier
+# agents: benchmarks/RESULTS_train.md); this two-file chain scores 0.021 below it on 800
+# scenes (one standard error 0.017).
 #
 #   bash scripts/train_low_level.sh single-imitation|cuboid-imitation|train-imitation
 set -euo pipefail
