@@ -81,6 +81,15 @@ runs="${2:-runs}"
 rl_flags=(--stiffness mixed --action-type mixed --layout fixed --seed 0 --n-envs 1
     --checkpoint-every 5000 --eval-every 10000 --eval-episodes 50 --total-steps 500000)
 rl_recipe=(--learning-rate 3e-4 --critic-updates-per-step 0.5 --demo-ratio 0.5 --bc-weight 0.1)
+stiffness_demos() {  # OUT: the lookahead's demonstrations on 1000 scenes of $objects
+    sadem demos build --out "$1" --objects "$objects" --episodes 1000 \
+        --policy lookahead --observe-stiffness --no-progress
+}
+corrections_of() {  # STUDENT OUT: the lookahead's corrections on 400 scenes of $objects
+    sadem demos build --out "$2" --objects "$objects" --episodes 400 \
+        --policy corrections --student "$1" --search-steps 10 \
+        --observe-stiffness --seed 5100000 --no-progress
+}
 case "$set_name" in
     *-imitation)
         objects="${set_name%%-*}"
@@ -97,12 +106,9 @@ case "$set_name" in
             [ -f "$out/checkpoints/model_0.zip" ] || sadem train imitate --out "$out" \
                 --objects "$objects" --demos "$@" --updates 10000 --eval-every 2500 --no-progress
         }
-        sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
-            --policy lookahead --observe-stiffness --no-progress
+        stiffness_demos "$demos"
         imitate "${students[0]}" "$demos"
-        sadem demos build --out "$corrections" --objects "$objects" --episodes 400 \
-            --policy corrections --student "${students[0]}/checkpoints/model_0.zip" \
-            --search-steps 10 --observe-stiffness --seed 5100000 --no-progress
+        corrections_of "${students[0]}/checkpoints/model_0.zip" "$corrections"
         imitate "${students[1]}" "$demos" "$corrections"
         exec sadem train low --out "$run_dir" --objects "$objects" "${rl_flags[@]}" \
             --preset cpu-object-stiffness "${rl_recipe[@]}" --margin-weight 0.1 \
@@ -135,8 +141,7 @@ case "$set_name" in
         elif [ "$kind" = stiffness ] || [ "$kind" = corrections ]; then
             run_dir="$runs/low_${set_name//-/_}"
             demos="$runs/demos_${objects}_lookahead_stiffness.npz"
-            sadem demos build --out "$demos" --objects "$objects" --episodes 1000 \
-                --policy lookahead --observe-stiffness --no-progress
+            stiffness_demos "$demos"
             extra=(--margin-weight 0.1)
             preset=cpu-object-stiffness
             single="$(python -c 'from sadem.agents.checkpoint import shipped_low_level; print(shipped_low_level("single"))')"
@@ -145,9 +150,7 @@ case "$set_name" in
             fi
             if [ "$kind" = corrections ]; then
                 corrections="$runs/demos_${objects}_corrections.npz"
-                sadem demos build --out "$corrections" --objects "$objects" --episodes 400 \
-                    --policy corrections --student "$single" --search-steps 10 \
-                    --observe-stiffness --seed 5100000 --no-progress
+                corrections_of "$single" "$corrections"
                 more_demos=("$corrections")
             fi
         else
