@@ -88,3 +88,24 @@ def test_a_trained_policy_refuses_an_observation_with_nan():
     ):
         policy.act(obs)
     env.close()
+
+
+def test_the_default_scripted_reference_reaches_flip_targets_more_often_than_the_panel_flip():
+    """The reason ``ScriptedPolicy()`` pokes toward a flip's target too."""
+    import gymnasium as gym
+
+    from sadem.evaluation.rollout import run_episode
+
+    env = gym.make("sadem/Manipulate-v0", n_object_points=64, n_env_points=64)
+    options = {"stiffness": "rigid", "action_type": "flip"}
+    seeds = range(1_000_000, 1_000_024)
+    wins = {
+        strategy: sum(
+            bool(run_episode(env, ScriptedPolicy(strategy), s, options).info["is_success"])
+            for s in seeds
+        )
+        for strategy in ("poke", "flip")
+    }
+    env.close()
+    assert wins["flip"] > 0, "the panel flip must stand some boxes up"
+    assert wins["poke"] > wins["flip"]

@@ -16,6 +16,12 @@ not the learner.
 The object's pose relative to its target comes from the goal flow (Kabsch fit of the
 current points onto current + flow), its z axis from that rotation (the target has z
 up).
+
+:class:`ScriptedPolicy` plays :func:`poke_action` at either action type's target: at a
+flip's target (standing against a panel) tipping the object up where it lies and
+sliding it there succeeds more often in this simulator than tipping it against the
+panel (400 validation scenes of the box: flip episodes 0.84 against 0.49 rigid, 0.46
+against 0.25 soft). :func:`flip_action` stays the physics check's flip.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sadem.core.geometry import kabsch
-from sadem.core.types import ACTION_TYPES, WALL, check_choice
+from sadem.core.types import WALL, check_choice
 
 STROKE = 0.06  # three 2 cm strides
 
@@ -224,19 +230,21 @@ FLIP_LANDING_SLACK = 0.005
 FLIP_GAP_TOL = 0.015
 
 
-_BY_TYPE = {"poke": poke_action, "flip": flip_action}
+STRATEGIES = {"poke": poke_action, "flip": flip_action}
+"""Each strategy by name (``ScriptedPolicy(strategy)``)."""
 
 
 class ScriptedPolicy:
-    """The scripted strategy of each observation's action type, or always ``strategy``.
+    """One scripted strategy at every step (:data:`STRATEGIES`): ``"poke"`` by default,
+    toward either action type's target (a flip's too, see the module's note), or
+    ``"flip"``, the panel flip.
 
     Deterministic: the same observation gives the same action.
     """
 
-    def __init__(self, strategy: str | None = None) -> None:
-        if strategy is not None:
-            check_choice("strategy", strategy, ACTION_TYPES)
+    def __init__(self, strategy: str = "poke") -> None:
+        check_choice("strategy", strategy, tuple(STRATEGIES))
         self.strategy = strategy
 
     def act(self, obs: dict) -> np.ndarray:
-        return _BY_TYPE[self.strategy or ACTION_TYPES[int(obs["action_type"])]](obs)
+        return STRATEGIES[self.strategy](obs)
