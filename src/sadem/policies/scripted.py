@@ -169,12 +169,12 @@ POKE_ELEVATION = np.deg2rad(20.0)
 def poke_action(obs: dict) -> np.ndarray:
     """Tip the object up (push high on the face its z axis points out of, forward and
     upward so that the finger follows the face as it rises), then place it."""
-    z_axis, centre, _, _ = _pose_error(obs)
+    z_axis, centre, shift, _ = _pose_error(obs)
     if z_axis[2] > np.cos(np.deg2rad(25.0)):
         return planar_push(obs)
     points = obs["object_points"].astype(np.float64)
     normals = obs["object_normals"].astype(np.float64)
-    u = _horizontal(z_axis)
+    u = _tip_axis(z_axis, points, shift)
     on_face = normals @ u > 0.8
     if not on_face.any():
         on_face = normals @ u > 0.3
@@ -184,6 +184,22 @@ def poke_action(obs: dict) -> np.ndarray:
     if i is None:
         i = int(np.argmax(points[:, 2]))
     return _action(i, -np.cos(POKE_ELEVATION) * u + np.r_[0.0, 0.0, np.sin(POKE_ELEVATION)])
+
+
+def _tip_axis(z_axis: np.ndarray, points: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """The horizontal direction the poke pushes against (it tips the object toward minus
+    it): the z axis's, unless the object lies upside down, where that is noise; then the
+    footprint's short axis (the object falls onto its long side) turned so that the tip
+    moves it toward its target."""
+    if np.linalg.norm(z_axis[:2]) > UPSIDE_DOWN_TOL:
+        return _horizontal(z_axis)
+    xy = points[:, :2] - points[:, :2].mean(axis=0)
+    short = np.linalg.svd(xy, full_matrices=False)[2][1]
+    u = np.r_[short, 0.0]
+    return u if u[:2] @ shift[:2] < 0 else -u
+
+
+UPSIDE_DOWN_TOL = 0.1  # the z axis within about 6 degrees of straight down
 
 
 def _panel_normal(obs: dict, near_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
