@@ -109,3 +109,16 @@ def test_the_default_scripted_reference_reaches_flip_targets_more_often_than_the
     env.close()
     assert wins["flip"] > 0, "the panel flip must stand some boxes up"
     assert wins["poke"] > wins["flip"]
+
+
+def test_an_upside_down_object_tips_over_its_long_side_toward_its_target():
+    from sadem.policies.scripted import _tip_axis
+
+    x, y = np.meshgrid(np.linspace(-0.08, 0.08, 9), np.linspace(-0.045, 0.045, 5))
+    points = np.c_[x.ravel(), y.ravel(), np.full(x.size, 0.07)]
+    shift = np.array([0.03, 0.01, 0.0])
+    for noise in ([1e-6, -1e-6], [-2e-4, 3e-4], [3e-4, 2e-4]):
+        z_axis = np.r_[noise, -1.0] / np.linalg.norm(np.r_[noise, -1.0])
+        np.testing.assert_allclose(_tip_axis(z_axis, points, shift), [0.0, -1.0, 0.0], atol=1e-9)
+    tilted = np.array([0.6, 0.0, -0.8])  # not upside down: the z axis's own direction
+    np.testing.assert_allclose(_tip_axis(tilted, points, shift), [1.0, 0.0, 0.0])
