@@ -18,6 +18,7 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
+from sadem.core.io import written_files
 from sadem.reward.success_map import SHIPPED_MAPS, SuccessMap, map_filename
 
 
@@ -33,7 +34,7 @@ def main() -> None:
     args = parser.parse_args()
     expected = digest(args.checkpoint)
     identity = f"{args.checkpoint.name} sha256:{expected}"  # the policy field of a shipped map
-    paths = sorted(args.map_dir.glob("*.npz"))
+    paths = written_files(args.map_dir, "*.npz")
     if not paths:
         raise SystemExit(f"{args.map_dir} holds no map (.npz)")
     maps = []

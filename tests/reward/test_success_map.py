@@ -102,6 +102,9 @@ def test_load_errors(tmp_path):
     np.savez(tmp_path / "other.npz", a=np.zeros(3))
     with pytest.raises(ValueError, match="other.npz is not a success map.*no format, meta"):
         SuccessMap.load(tmp_path / "other.npz")
+    (tmp_path / "empty.npz").write_bytes(b"")  # a save killed before it wrote
+    with pytest.raises(ValueError, match="empty.npz is not a success map"):
+        SuccessMap.load(tmp_path / "empty.npz")
 
 
 def test_meta_validation():
@@ -120,6 +123,8 @@ def test_map_filename_and_directory(tmp_path):
     for meta in metas:
         SuccessMap.empty(meta).save(tmp_path / map_filename(meta))
     assert map_filename(small_meta(object_name="my box/1")) == "my-box-1__poke__k500.npz"
+    # What a build killed mid-save leaves: the atomic write's hidden temporary.
+    (tmp_path / ".box__poke__k50.x1y2z3.npz").write_bytes(b"")
     maps = load_map_directory(tmp_path)
     assert set(maps) == {("box", m.strategy, m.k_s) for m in metas}
 

@@ -38,7 +38,7 @@ def test_the_selection_term_makes_the_demonstrated_points_greedy(demos):
     loss_before = model.selection_loss(obs, samples, 16).item()
     critic = torch.optim.Adam(model.critic.parameters(), lr=3e-3)
     actor = torch.optim.Adam(model.actor.parameters(), lr=3e-3)
-    for _ in range(300):
+    for _ in range(600):  # the fixture: 4 scripted episodes, 16 of their states
         for optimizer, loss in (
             (critic, model.selection_loss(obs, samples, 16)),
             (actor, model.bc_loss(obs, samples.actions, 16)),

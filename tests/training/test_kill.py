@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from sadem.cli import main
+from sadem.core.io import written_files
 
 
 def _kill_when(proc: subprocess.Popen, ready, what: str, timeout: float = 180.0) -> None:
@@ -70,14 +71,14 @@ def test_sigkill_of_a_success_map_build_loses_the_cell_in_flight_at_most(tmp_pat
     argv += ["--out-dir", str(out), "--no-progress"]
 
     def done() -> int:
-        files = list(out.glob("*.npz"))
+        files = written_files(out, "*.npz")  # not a save in flight
         return int(SuccessMap.load(files[0]).done.sum()) if files else 0
 
     runs = []
     for target in (3, 6):
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         _kill_when(proc, lambda t=target: done() >= t, f"{target} finished cells")
-        (path,) = out.glob("*.npz")
+        (path,) = written_files(out, "*.npz")
         runs.append(SuccessMap.load(path))  # whole after the kill
     first, second = runs
     # The rerun kept every cell finished before the kill and added to them.

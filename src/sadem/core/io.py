@@ -10,12 +10,20 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "cache_dir", "open_npz"]
+__all__ = [
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "cache_dir",
+    "open_npz",
+    "written_files",
+]
 
 
 def cache_dir() -> Path:
@@ -45,6 +53,12 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def written_files(directory: str | os.PathLike[str], pattern: str) -> list[Path]:
+    """The files of ``directory`` matching ``pattern``, sorted, without the temporaries of
+    :func:`atomic_path` (hidden names; a process killed mid-write leaves one behind)."""
+    return sorted(p for p in Path(directory).glob(pattern) if not p.name.startswith("."))
 
 
 def _umask() -> int:
@@ -78,7 +92,7 @@ def open_npz(
     not_it = f"{path} is not a {what}"
     try:
         data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # EOF: empty file
         raise ValueError(not_it) from exc
     if not isinstance(data, np.lib.npyio.NpzFile):
         raise ValueError(not_it)

@@ -13,6 +13,7 @@ from gymnasium import spaces
 from scipy.spatial.transform import Rotation
 
 from sadem.core.geometry import Pose, mat_to_quat, quaternion_distance, upright_rotation, yaw_of
+from sadem.core.io import written_files
 from sadem.core.types import ACTION_TYPES, PLANE
 from sadem.envs.base import WORLD_BOUND, BinEnv, check_action
 from sadem.envs.episode import Randomization
@@ -459,7 +460,7 @@ class DecideEnv(BinEnv):
 def _load_maps(maps) -> tuple[dict[tuple[str, str, float], SuccessMap], str]:
     """The map set and a description of where it came from."""
     if maps is None:
-        if SHIPPED_MAPS.is_dir() and any(SHIPPED_MAPS.glob("*.npz")):
+        if SHIPPED_MAPS.is_dir() and written_files(SHIPPED_MAPS, "*.npz"):
             return load_map_directory(SHIPPED_MAPS), f"shipped ({SHIPPED_MAPS})"
         return {}, "analytic"
     if isinstance(maps, str | os.PathLike):

@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import RegularGridInterpolator
 from tqdm.auto import tqdm
 
-from sadem.core.io import atomic_path, open_npz
+from sadem.core.io import atomic_path, open_npz, written_files
 from sadem.core.types import ACTION_TYPES
 
 __all__ = [
@@ -271,7 +271,7 @@ def load_map_directory(
     if not directory.is_dir():
         raise FileNotFoundError(f"no success-map directory at {directory}")
     maps = {}
-    for path in sorted(directory.glob("*.npz")):
+    for path in written_files(directory, "*.npz"):
         smap = SuccessMap.load(path)
         key = (smap.meta.object_name, smap.meta.strategy, smap.meta.k_s)
         if key in maps:
