@@ -74,7 +74,7 @@
 # agents: benchmarks/RESULTS_train.md); this two-file chain scores 0.021 below it on 800
 # scenes (one standard error 0.017). Both with the scripted reference of the panel flip;
 # since it pokes toward flip targets, the chain's second student alone scores 0.045 above
-# the shipped agent (0.017), and RL from its first student lost a little on validation.
+# the shipped agent (0.017), and the RL step from either student lost a little.
 #
 #   bash scripts/train_low_level.sh single-imitation|cuboid-imitation|train-imitation
 set -euo pipefail
