@@ -64,21 +64,24 @@
 #
 #   bash scripts/train_low_level.sh single-corrections|cuboid-corrections|train-corrections
 #
-# single-imitation, cuboid-imitation, train-imitation: imitation first, then RL. The
-# lookahead's demonstrations (as SET-stiffness); a student imitating them (sadem train
+# single-imitation, cuboid-imitation, train-imitation: imitation alone, one DAgger round.
+# The lookahead's demonstrations (as SET-stiffness); a student imitating them (sadem train
 # imitate, 10 000 updates); the lookahead's corrections at the states that student reaches
-# on 400 scenes (one DAgger round); a second student imitating both files; then
-# SET-corrections' RL recipe started from the second student, with both files as its
-# demonstrations. The shipped low_single is this RL step's 20-70 k weight average started
-# from a student of five files instead (the lookahead's, and corrections of three earlier
-# agents: benchmarks/RESULTS_train.md); this two-file chain scores 0.021 below it on 800
-# scenes (one standard error 0.017). Both with the scripted reference of the panel flip;
-# since it pokes toward flip targets, the chain's second student alone scores 0.045 above
-# the shipped agent (0.017), and the RL step from either student lost a little.
+# on 400 scenes; a second student imitating both files, which is the result
+# (RUNS_DIR/imitation_SET_1/checkpoints/model_0.zip; the shipped low_single is this
+# chain's second student on the single object). About 45 minutes of one core.
 #
 #   bash scripts/train_low_level.sh single-imitation|cuboid-imitation|train-imitation
+#
+# single-imitation-rl, cuboid-imitation-rl, train-imitation-rl: SET-imitation, then
+# SET-corrections' RL recipe started from the second student, with both files as its
+# demonstrations (RUNS_DIR/low_SET_imitation). From a student of the scripted reference
+# that pokes toward flip targets, the RL step lost a little instead of adding
+# (benchmarks/RESULTS_train.md), so the shipped agent is the student.
+#
+#   bash scripts/train_low_level.sh single-imitation-rl|cuboid-imitation-rl|train-imitation-rl
 set -euo pipefail
-set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin|SET-stiffness|SET-stiffness-from-single|SET-corrections|SET-imitation (SET: single, cuboid, train; from-single: cuboid, train) [RUNS_DIR]}"
+set_name="${1:?usage: train_low_level.sh single|cuboid|cuboid-from-single|SET-demos|SET-lookahead|SET-search|SET-margin|SET-stiffness|SET-stiffness-from-single|SET-corrections|SET-imitation|SET-imitation-rl (SET: single, cuboid, train; from-single: cuboid, train) [RUNS_DIR]}"
 runs="${2:-runs}"
 rl_flags=(--stiffness mixed --action-type mixed --layout fixed --seed 0 --n-envs 1
     --checkpoint-every 5000 --eval-every 10000 --eval-episodes 50 --total-steps 500000)
@@ -93,10 +96,10 @@ corrections_of() {  # STUDENT OUT: the lookahead's corrections on 400 scenes of 
         --observe-stiffness --seed 5100000 --no-progress
 }
 case "$set_name" in
-    *-imitation)
+    *-imitation|*-imitation-rl)
         objects="${set_name%%-*}"
         run_dir="$runs/low_${objects}_imitation"
-        if [ -f "$run_dir/latest.json" ]; then
+        if [ "$set_name" = "$objects-imitation-rl" ] && [ -f "$run_dir/latest.json" ]; then
             exec sadem train low --resume "$run_dir" --objects "$objects" "${rl_flags[@]}"
         fi
         demos="$runs/demos_${objects}_lookahead_stiffness.npz"
@@ -112,6 +115,10 @@ case "$set_name" in
         imitate "${students[0]}" "$demos"
         corrections_of "${students[0]}/checkpoints/model_0.zip" "$corrections"
         imitate "${students[1]}" "$demos" "$corrections"
+        if [ "$set_name" = "$objects-imitation" ]; then
+            echo "${students[1]}/checkpoints/model_0.zip"
+            exit 0
+        fi
         exec sadem train low --out "$run_dir" --objects "$objects" "${rl_flags[@]}" \
             --preset cpu-object-stiffness "${rl_recipe[@]}" --margin-weight 0.1 \
             --demos "$demos" "$corrections" \
@@ -171,7 +178,7 @@ case "$set_name" in
     single) objects=single; steps=500000; switch=127362 ;;
     cuboid) objects=cuboid; steps=1000000; switch=94193 ;;
     cuboid-from-single) objects=cuboid; steps=1000000; switch=0 ;;
-    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin / SET-stiffness (SET: single, cuboid, train) or cuboid-stiffness-from-single / train-stiffness-from-single / SET-corrections / SET-imitation" >&2; exit 2 ;;
+    *) echo "unknown set '$set_name': use single, cuboid, cuboid-from-single or SET-demos / SET-lookahead / SET-search / SET-margin / SET-stiffness (SET: single, cuboid, train) or cuboid-stiffness-from-single / train-stiffness-from-single / SET-corrections / SET-imitation / SET-imitation-rl" >&2; exit 2 ;;
 esac
 run_dir="$runs/low_${set_name//-/_}"
 common=(--preset cpu --objects "$objects" --stiffness mixed --action-type mixed

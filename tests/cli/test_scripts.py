@@ -151,20 +151,15 @@ def test_train_low_level_corrections_pool_the_shipped_agents_corrections(tmp_pat
     assert train_cmd[train_cmd.index("--out") + 1] == str(runs / "low_single_corrections")
 
 
-def test_train_low_level_imitation_chains_two_students_into_rl(tmp_path):
-    calls = _script_commands(tmp_path, "train_low_level.sh", "cuboid-imitation")
+def test_train_low_level_imitation_chains_two_students_and_optionally_rl(tmp_path):
     runs = tmp_path / "runs"
     demos = str(runs / "demos_cuboid_lookahead_stiffness.npz")
     corrections = str(runs / "demos_cuboid_corrections_student0.npz")
     students = [str(runs / f"imitation_cuboid_{i}") for i in (0, 1)]
-    assert [call[:2] for call in calls] == [
-        ["demos", "build"],
-        ["train", "imitate"],
-        ["demos", "build"],
-        ["train", "imitate"],
-        ["train", "low"],
-    ]
-    lookahead, first, dagger, second, train_cmd = calls
+    chain = [["demos", "build"], ["train", "imitate"], ["demos", "build"], ["train", "imitate"]]
+    calls = _script_commands(tmp_path, "train_low_level.sh", "cuboid-imitation")
+    assert [call[:2] for call in calls] == chain
+    lookahead, first, dagger, second = calls
     assert lookahead[lookahead.index("--out") + 1] == demos
     assert first[first.index("--out") + 1] == students[0]
     assert first[first.index("--demos") + 1 :][:2] == [demos, "--updates"]
@@ -173,15 +168,24 @@ def test_train_low_level_imitation_chains_two_students_into_rl(tmp_path):
     assert dagger[dagger.index("--out") + 1] == corrections
     assert second[second.index("--out") + 1] == students[1]
     assert second[second.index("--demos") + 1 :][:2] == [demos, corrections]
+
+    with_rl = tmp_path / "with_rl"
+    calls = _script_commands(with_rl, "train_low_level.sh", "cuboid-imitation-rl")
+    assert [call[:2] for call in calls] == [*chain, ["train", "low"]]
+    runs = with_rl / "runs"
+    train_cmd = calls[-1]
     assert train_cmd[train_cmd.index("--init-from") + 1] == (
-        f"{students[1]}/checkpoints/model_0.zip"
+        f"{runs}/imitation_cuboid_1/checkpoints/model_0.zip"
     )
     start = train_cmd.index("--demos") + 1
-    assert train_cmd[start : start + 2] == [demos, corrections]
+    assert train_cmd[start : start + 2] == [
+        str(runs / "demos_cuboid_lookahead_stiffness.npz"),
+        str(runs / "demos_cuboid_corrections_student0.npz"),
+    ]
     assert train_cmd[train_cmd.index("--objects") + 1] == "cuboid"
     assert train_cmd[train_cmd.index("--out") + 1] == str(runs / "low_cuboid_imitation")
 
-    # A student already on disk is not trained again; a started run only resumes.
+    # A student already on disk is not trained again; a started RL run only resumes.
     skipped = tmp_path / "skipped"
     (skipped / "runs" / "imitation_cuboid_0" / "checkpoints").mkdir(parents=True)
     (skipped / "runs" / "imitation_cuboid_0" / "checkpoints" / "model_0.zip").touch()
@@ -190,5 +194,5 @@ def test_train_low_level_imitation_chains_two_students_into_rl(tmp_path):
     started = tmp_path / "started"
     (started / "runs" / "low_cuboid_imitation").mkdir(parents=True)
     (started / "runs" / "low_cuboid_imitation" / "latest.json").write_text("{}")
-    (resume,) = _script_commands(started, "train_low_level.sh", "cuboid-imitation")
+    (resume,) = _script_commands(started, "train_low_level.sh", "cuboid-imitation-rl")
     assert resume[:3] == ["train", "low", "--resume"]
