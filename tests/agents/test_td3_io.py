@@ -418,6 +418,8 @@ def test_a_resume_keeps_the_saved_settings_unless_a_flag_is_given(tmp_path):
     assert json.loads((run / "latest.json").read_text())["steps"] == 40
 
 
-def test_shipped_single_agent_is_a_weight_average():
+def test_shipped_single_agent_is_an_imitation_student():
+    # The second student of train_low_level.sh single-imitation: no env steps, one network.
     loaded = load_checkpoint(shipped_low_level("single"), "cpu-object-stiffness")
-    assert loaded.meta.averaged_from == [f"model_{k}.zip" for k in range(20000, 70001, 5000)]
+    assert loaded.model.num_timesteps == 0 and loaded.meta.averaged_from == []
+    assert loaded.meta.trained_on["objects"] == "single"
