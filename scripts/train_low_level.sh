@@ -69,7 +69,7 @@
 # imitate, 10 000 updates); the lookahead's corrections at the states that student reaches
 # on 400 scenes; a second student imitating both files, which is the result
 # (RUNS_DIR/imitation_SET_1/checkpoints/model_0.zip; the shipped low_single is this
-# chain's second student on the single object). About 45 minutes of one core.
+# chain's second student on the single object). About 45-55 minutes of one core.
 #
 #   bash scripts/train_low_level.sh single-imitation|cuboid-imitation|train-imitation
 #
