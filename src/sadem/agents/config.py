@@ -136,6 +136,22 @@ CPU_OBJECT_STIFFNESS = replace(
     spec=replace(CPU_OBJECT.spec, conditions=(*CPU_OBJECT.spec.conditions, SOFTNESS)),
 )
 
+# cpu-object at twice the width (the MID backbone, two hidden layers of 64).
+MID_OBJECT = AgentConfig(
+    name="mid-object",
+    backbone=replace(MID, sa=(replace(MID.sa[0], radius=0.5), replace(MID.sa[1], radius=1.5))),
+    actor_hidden=(64, 64),
+    critic_hidden=(64, 64),
+    n_object_points=128,
+    n_env_points=128,
+    spec=replace(LOW_LEVEL_SPEC, frame=OBJECT_FRAME),
+)
+
+# mid-object that observes the object's stiffness, as cpu-object-stiffness does.
+MID_OBJECT_STIFFNESS = replace(
+    MID_OBJECT, name="mid-object-stiffness", spec=CPU_OBJECT_STIFFNESS.spec
+)
+
 PRESETS: dict[str, AgentConfig] = {
     # HACman-sized backbone: for a GPU, or patience.
     "paper": AgentConfig(
@@ -214,19 +230,8 @@ PRESETS: dict[str, AgentConfig] = {
     "regress-object": replace(
         CPU_OBJECT, name="regress-object", algorithm="td3", action_mode="object-contact"
     ),
-    # cpu-object at twice the width (the MID backbone, two hidden layers of 64).
-    "mid-object": AgentConfig(
-        name="mid-object",
-        backbone=replace(
-            MID,
-            sa=(replace(MID.sa[0], radius=0.5), replace(MID.sa[1], radius=1.5)),
-        ),
-        actor_hidden=(64, 64),
-        critic_hidden=(64, 64),
-        n_object_points=128,
-        n_env_points=128,
-        spec=replace(LOW_LEVEL_SPEC, frame=OBJECT_FRAME),
-    ),
+    "mid-object": MID_OBJECT,
+    "mid-object-stiffness": MID_OBJECT_STIFFNESS,
 }
 
 
