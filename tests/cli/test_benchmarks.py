@@ -90,3 +90,32 @@ def test_replay_sampling_windows_hold_whole_episodes_at_most():
     # Episodes of 10 steps: a window never crosses an episode's end.
     lengths = np.round(np.log(samples.discounts[:, 0].numpy()) / np.log(buffer.gamma))
     np.testing.assert_array_equal(lengths, [min(5, 10 - t % 10) for t in range(40)])
+
+
+def test_an_ensemble_of_one_student_acts_as_that_student(tiny_run):
+    # The probe's figures are paired against `sadem eval low` of each member: with one
+    # member it must take exactly the member's greedy actions, with a copy of it the same.
+    from sadem.agents.checkpoint import latest_checkpoint, load_low_level
+    from sadem.agents.config import get_preset
+    from sadem.policies.checkpoint import CheckpointPolicy
+    from sadem.training.run import env_factory
+
+    probe = load_script("student_ensemble")
+    checkpoint = load_low_level(latest_checkpoint(tiny_run)[0])
+    alone, twice = (
+        probe.StudentEnsemble([checkpoint.model]),
+        probe.StudentEnsemble([checkpoint.model, checkpoint.model]),
+    )
+    member = CheckpointPolicy(checkpoint.model)
+    env = env_factory(RunConfig(layout="fixed"), get_preset(checkpoint.meta.preset))()
+    try:
+        for seed in range(4):
+            obs, _ = env.reset(seed=seed)
+            expected = member.act(obs)
+            np.testing.assert_array_equal(alone.act(obs), expected)
+            np.testing.assert_allclose(twice.act(obs), expected, atol=1e-6)
+        obs["object_points"][3, 1] = np.nan
+        with pytest.raises(ValueError, match="object_points"):
+            alone.act(obs)
+    finally:
+        env.close()
