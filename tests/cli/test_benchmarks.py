@@ -119,3 +119,25 @@ def test_an_ensemble_of_one_student_acts_as_that_student(tiny_run):
             alone.act(obs)
     finally:
         env.close()
+
+
+def test_outcome_chaos_turns_pushes_within_the_angle_and_replays_at_zero():
+    from sadem.agents.config import get_preset
+    from sadem.training.run import env_factory
+
+    probe = load_script("outcome_chaos")
+    env = env_factory(RunConfig(layout="fixed"), get_preset("cpu"))()
+    try:
+        obs, _ = env.reset(seed=7)
+        base = probe.ScriptedPolicy()
+        turned = probe.TurnedPolicy(base, np.deg2rad(2.0), np.random.default_rng(0))
+        plain, moved = base.act(obs), turned.act(obs)
+        assert moved[0] == plain[0]
+        cos = np.dot(moved[1:4], plain[1:4]) / np.linalg.norm(plain[1:4])
+        assert np.linalg.norm(moved[1:4]) == pytest.approx(np.linalg.norm(plain[1:4]), rel=1e-5)
+        assert np.cos(np.deg2rad(2.0)) - 1e-6 <= cos / np.linalg.norm(moved[1:4]) < 1.0
+        row = probe.probe(env, range(1_000_000, 1_000_003), 0.0, repeats=2)
+    finally:
+        env.close()
+    assert row["mixed"] == 0.0
+    assert row["always"] + row["never"] == 1.0
