@@ -101,3 +101,35 @@ def test_an_exhaustive_search_tries_every_candidate_and_keeps_the_fastest_succes
     assert exhaustive.rollouts == 7 >= first.rollouts
     assert best.outcome.success and best.outcome.steps <= found.outcome.steps
     assert len(best.rollout) == best.outcome.steps
+
+
+def test_a_robust_search_asks_every_rollout_of_an_action_to_succeed(env):
+    # At each scene's first step: the plain search tries the base action first; the robust
+    # one rolls every action out K times and keeps the base action only if all K succeed.
+    K = 3
+    for seed in SEEDS[:4]:
+        obs, _ = env.reset(seed=seed)
+        before = _state(env)
+        plain = LookaheadPolicy(env.unwrapped, candidates=4, seed=seed)
+        robust = LookaheadPolicy(env.unwrapped, candidates=4, seed=seed, robust=K)
+        exact, chosen = plain.search(obs), robust.search(obs)
+        np.testing.assert_array_equal(_state(env), before)
+        assert robust.rollouts % K == 0 and robust.rollouts >= K
+        base = ScriptedPolicy().act(obs)
+        if robust.rollouts == K:
+            # Stopped at the base action: its exact rollout succeeded, so the plain one too.
+            np.testing.assert_array_equal(chosen.action, base)
+            assert chosen.outcome.success and plain.rollouts == 1
+        if not exact.outcome.success:
+            assert robust.rollouts == K * 5  # nothing succeeds exactly: every action tried
+    with pytest.raises(ValueError, match="robust counts rollouts per action"):
+        LookaheadPolicy(env.unwrapped, robust=0)
+
+
+def test_a_turned_rollout_is_the_exact_one_at_a_zero_angle(env):
+    obs, _ = env.reset(seed=SEEDS[2])
+    policy = LookaheadPolicy(env.unwrapped, robust=2, robust_angle=0.0)
+    snapshot = env.unwrapped.snapshot()
+    action = ScriptedPolicy().act(obs)
+    exact, _ = policy._rollout(snapshot, obs, action)
+    assert policy._turned_rollout(snapshot, action) == exact.success

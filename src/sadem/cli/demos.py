@@ -65,6 +65,15 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "success in the fewest steps), not the first that succeeds",
     )
     build.add_argument(
+        "--robust",
+        type=int,
+        default=1,
+        metavar="K",
+        help="lookahead, corrections: roll every action out K times, K - 1 of them with "
+        "each push turned by up to half a degree, and ask all K to succeed (default 1: the "
+        "exact rollout only)",
+    )
+    build.add_argument(
         "--keep-search",
         action="store_true",
         help="lookahead: also keep the first step of every rollout of its search (the "
@@ -107,6 +116,7 @@ def _build(args: argparse.Namespace) -> int:
         keep=args.keep,
         keep_search=args.keep_search,
         exhaustive=args.exhaustive,
+        robust=args.robust,
         adhesive=args.adhesive,
         observe_stiffness=args.observe_stiffness,
         student=None if args.student is None else str(args.student),

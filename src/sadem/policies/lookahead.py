@@ -23,6 +23,14 @@ as ``(obs, action, reward, next_obs, terminated, truncated)``: a searched state'
 one-step outcomes of up to ``candidates + 1`` different actions, the contrast between
 points that an agent's critic cannot get from the demonstrated actions alone.
 
+With ``robust`` above 1 every action is rolled out ``robust`` times: once exactly, and
+``robust - 1`` times with every push (its own and the base policy's after it) turned by
+up to ``robust_angle``, a fresh draw each step. An action is then scored first by how
+many of its rollouts succeed, and the first-success rule asks all of them to: in this
+simulator about a third of the scenes change outcome under half-degree turns
+(``benchmarks/outcome_chaos.py``), so one bit-exact rollout's success is often luck that
+no policy, and no student of these labels, can reproduce.
+
 Candidates are half local (the base action's direction turned by up to
 ``local_angle`` at one of the 8 object points nearest the base action's point) and
 half global (a uniformly drawn point and a uniformly drawn direction), all from a
@@ -58,9 +66,10 @@ class RolloutOutcome(NamedTuple):
     def better_than(self, other: RolloutOutcome | None) -> bool:
         """A success beats a failure, a success in fewer steps a slower one, and between
         failures (or equally fast successes) the nearer end wins."""
-        return other is None or self._key() > other._key()
+        return other is None or self.rank() > other.rank()
 
-    def _key(self) -> tuple[bool, int, float]:
+    def rank(self) -> tuple[bool, int, float]:
+        """The order of :meth:`better_than`, as a key (larger is better)."""
         return self.success, -self.steps if self.success else 0, -self.distance
 
 
@@ -89,6 +98,8 @@ class LookaheadPolicy:
         record: keep every rollout's first step in :attr:`transitions`.
         exhaustive: try every candidate and take the best rollout, instead of the first
             that succeeds.
+        robust: rollouts per action (1: the exact one only).
+        robust_angle: the largest turn (rad) of a push in the extra rollouts.
     """
 
     def __init__(
@@ -101,6 +112,8 @@ class LookaheadPolicy:
         seed: int = 0,
         record: bool = False,
         exhaustive: bool = False,
+        robust: int = 1,
+        robust_angle: float = np.deg2rad(0.5),
     ) -> None:
         if not isinstance(env, ManipulateEnv):
             raise TypeError(
@@ -111,12 +124,17 @@ class LookaheadPolicy:
             raise ValueError(
                 f"candidates and search_steps must be >= 0, got {candidates}, {search_steps}"
             )
+        if robust < 1:
+            raise ValueError(f"robust counts rollouts per action and must be >= 1, got {robust}")
         self.env = env
         self.base = base if base is not None else ScriptedPolicy()
         self.candidates = candidates
         self.search_steps = search_steps
         self.local_angle = local_angle
         self.rng = np.random.default_rng(seed)
+        self.robust = robust
+        self.robust_angle = robust_angle
+        self._turns = np.random.default_rng([seed, 1])
         self._solved_episode: int | None = None
         self.rollouts = 0
         """Rollouts run so far (a measure of the search's cost)."""
@@ -137,17 +155,22 @@ class LookaheadPolicy:
     def search(self, obs: dict[str, np.ndarray], also: Sequence[np.ndarray] = ()) -> SearchResult:
         """Search from the env's current state, whatever its step: the base action, then
         the actions ``also`` (e.g. a student's), then the drawn candidates; stops at the
-        first rollout that succeeds (unless ``exhaustive``). The env is restored to the
-        state it was found in."""
+        first action whose rollouts all succeed (unless ``exhaustive``). The env is
+        restored to the state it was found in."""
         snapshot = self.env.snapshot()
         base_action = np.asarray(self.base.act(obs), dtype=np.float32)
         tried = [base_action, *(np.asarray(a, np.float32) for a in also)]
         best: SearchResult | None = None
+        best_key: tuple | None = None
         for action in [*tried, *self._candidates(obs, base_action)]:
             outcome, rollout = self._rollout(snapshot, obs, action)
-            if outcome.better_than(None if best is None else best.outcome):
-                best = SearchResult(action, outcome, rollout)
-            if outcome.success and not self.exhaustive:
+            wins = int(outcome.success) + sum(
+                self._turned_rollout(snapshot, action) for _ in range(self.robust - 1)
+            )
+            key = (wins, outcome.rank())
+            if best_key is None or key > best_key:
+                best, best_key = SearchResult(action, outcome, rollout), key
+            if wins == self.robust and not self.exhaustive:
                 break
         self.env.restore(snapshot)
         assert best is not None  # the base action is always tried
@@ -171,6 +194,19 @@ class LookaheadPolicy:
             self.transitions.append(steps[0])
         distance = 1.0 if info["out_of_bounds"] else float(info["distance"])
         return RolloutOutcome(bool(info["is_success"]), distance, len(steps)), steps
+
+    def _turned_rollout(self, snapshot: EnvSnapshot, action: np.ndarray) -> bool:
+        """Whether a rollout of ``action`` succeeds with every push turned by up to
+        ``robust_angle``."""
+        self.rollouts += 1
+        env = self.env
+        env.restore(snapshot)
+        while True:
+            turned = np.r_[action[0], _turn(action[1:], self.robust_angle, self._turns)]
+            obs, _, terminated, truncated, info = env.step(turned.astype(np.float32))
+            if terminated or truncated:
+                return bool(info["is_success"])
+            action = np.asarray(self.base.act(obs), dtype=np.float32)
 
     def _candidates(self, obs: dict[str, np.ndarray], base_action: np.ndarray) -> list:
         points = np.asarray(obs["object_points"], dtype=np.float64)

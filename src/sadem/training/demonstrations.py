@@ -97,6 +97,9 @@ class DemonstrationConfig:
     exhaustive: bool = False
     """Lookahead and corrections: try every candidate and keep the best rollout (a
     success in the fewest steps) instead of the first that succeeds."""
+    robust: int = 1
+    """Lookahead and corrections: rollouts per action, all of which must succeed for the
+    first-success rule (``LookaheadPolicy(robust=...)``; 1: the exact rollout only)."""
     adhesive: bool = False
     """Recorded in the successive-adhesive env (no return between steps)."""
     observe_stiffness: bool = False
@@ -113,6 +116,14 @@ class DemonstrationConfig:
         if self.policy not in DEMONSTRATORS:
             raise ValueError(
                 f"unknown demonstrator {self.policy!r}; use one of {list(DEMONSTRATORS)}"
+            )
+        if self.robust < 1:
+            raise ValueError(
+                f"robust counts rollouts per action and must be >= 1, got {self.robust}"
+            )
+        if self.robust > 1 and self.policy not in ("lookahead", "corrections"):
+            raise ValueError(
+                f"robust applies to the lookahead and corrections, not {self.policy!r}"
             )
         if self.keep_search and self.policy != "lookahead":
             raise ValueError(f"keep_search needs the lookahead demonstrator, not {self.policy!r}")
@@ -304,6 +315,7 @@ def _demonstrator(env: gym.Env, config: DemonstrationConfig, seed: int) -> Polic
             seed=seed,
             record=config.keep_search,
             exhaustive=config.exhaustive,
+            robust=config.robust,
         )
     return ScriptedPolicy()
 
@@ -403,7 +415,11 @@ def _corrected_episode(
     lookahead searches from where it stands and its best rollout is kept if it succeeds
     (every best rollout with ``keep="all"``)."""
     teacher = LookaheadPolicy(
-        env.unwrapped, candidates=config.candidates, seed=seed, exhaustive=config.exhaustive
+        env.unwrapped,
+        candidates=config.candidates,
+        seed=seed,
+        exhaustive=config.exhaustive,
+        robust=config.robust,
     )
     kept: list[Transition] = []
     segments, step, done = 0, 0, False
