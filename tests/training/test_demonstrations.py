@@ -376,3 +376,11 @@ def test_only_the_searching_demonstrators_search_exhaustively():
     with pytest.raises(ValueError, match="exhaustive applies to the lookahead and corrections"):
         DemonstrationConfig(exhaustive=True)
     assert DemonstrationConfig(policy="lookahead", exhaustive=True).exhaustive
+
+
+def test_only_the_searching_demonstrators_ask_for_robust_successes():
+    with pytest.raises(ValueError, match="robust applies to the lookahead and corrections"):
+        DemonstrationConfig(robust=3)
+    with pytest.raises(ValueError, match="must be >= 1, got 0"):
+        DemonstrationConfig(policy="lookahead", robust=0)
+    assert DemonstrationConfig(policy="lookahead", robust=3).robust == 3
