@@ -132,4 +132,4 @@ def test_a_turned_rollout_is_the_exact_one_at_a_zero_angle(env):
     snapshot = env.unwrapped.snapshot()
     action = ScriptedPolicy().act(obs)
     exact, _ = policy._rollout(snapshot, obs, action)
-    assert policy._turned_rollout(snapshot, action) == exact.success
+    assert policy._rollout(snapshot, obs, action, turned=True)[0].success == exact.success

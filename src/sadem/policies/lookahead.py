@@ -165,7 +165,8 @@ class LookaheadPolicy:
         for action in [*tried, *self._candidates(obs, base_action)]:
             outcome, rollout = self._rollout(snapshot, obs, action)
             wins = int(outcome.success) + sum(
-                self._turned_rollout(snapshot, action) for _ in range(self.robust - 1)
+                self._rollout(snapshot, obs, action, turned=True)[0].success
+                for _ in range(self.robust - 1)
             )
             key = (wins, outcome.rank())
             if best_key is None or key > best_key:
@@ -177,36 +178,32 @@ class LookaheadPolicy:
         return best
 
     def _rollout(
-        self, snapshot: EnvSnapshot, obs: dict[str, np.ndarray], action: np.ndarray
+        self,
+        snapshot: EnvSnapshot,
+        obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        turned: bool = False,
     ) -> tuple[RolloutOutcome, list[Transition]]:
+        """``action`` from ``snapshot``, then the base policy to the episode's end; with
+        ``turned`` every push is turned by up to ``robust_angle`` and nothing is recorded."""
         self.rollouts += 1
         env = self.env
         env.restore(snapshot)
         steps: list[Transition] = []
         while True:
+            if turned:
+                direction = _turn(action[1:], self.robust_angle, self._turns)
+                action = np.r_[action[0], direction].astype(np.float32)
             next_obs, reward, terminated, truncated, info = env.step(action)
             steps.append((obs, action, float(reward), next_obs, bool(terminated), bool(truncated)))
             if terminated or truncated:
                 break
             obs = next_obs
             action = np.asarray(self.base.act(obs), dtype=np.float32)
-        if self.record:
+        if self.record and not turned:
             self.transitions.append(steps[0])
         distance = 1.0 if info["out_of_bounds"] else float(info["distance"])
         return RolloutOutcome(bool(info["is_success"]), distance, len(steps)), steps
-
-    def _turned_rollout(self, snapshot: EnvSnapshot, action: np.ndarray) -> bool:
-        """Whether a rollout of ``action`` succeeds with every push turned by up to
-        ``robust_angle``."""
-        self.rollouts += 1
-        env = self.env
-        env.restore(snapshot)
-        while True:
-            turned = np.r_[action[0], _turn(action[1:], self.robust_angle, self._turns)]
-            obs, _, terminated, truncated, info = env.step(turned.astype(np.float32))
-            if terminated or truncated:
-                return bool(info["is_success"])
-            action = np.asarray(self.base.act(obs), dtype=np.float32)
 
     def _candidates(self, obs: dict[str, np.ndarray], base_action: np.ndarray) -> list:
         points = np.asarray(obs["object_points"], dtype=np.float64)
