@@ -1,4 +1,5 @@
-"""The named presets: the stiffness variants differ from their bases only in what they see."""
+"""The named presets: the stiffness and hint variants differ from their bases only in what
+they see."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from dataclasses import replace
 import pytest
 
 from sadem.agents.config import PRESETS, get_preset
-from sadem.envs.manipulate import SOFTNESS
+from sadem.envs.manipulate import HINT, SOFTNESS
 
 
 @pytest.mark.parametrize("base", ["cpu-object", "mid-object"])
@@ -23,3 +24,11 @@ def test_unknown_preset_names_the_value_and_the_choices() -> None:
     with pytest.raises(ValueError, match="'mid-objet'.*mid-object-stiffness"):
         get_preset("mid-objet")
     assert all(PRESETS[name].name == name for name in PRESETS)
+
+
+def test_the_hint_preset_adds_only_the_scripted_proposal_to_the_object_cloud() -> None:
+    base, hinted = get_preset("cpu-object-stiffness"), get_preset("cpu-object-stiffness-hint")
+    assert hinted.spec.clouds[0].features == (*base.spec.clouds[0].features, HINT)
+    assert hinted.spec.clouds[1:] == base.spec.clouds[1:]
+    same_spec = replace(hinted.spec, clouds=base.spec.clouds)
+    assert replace(hinted, name=base.name, spec=same_spec) == base

@@ -1,6 +1,7 @@
 """Imitation: the selection term, a run directory, and its command line."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,7 +11,15 @@ import sadem  # noqa: F401  (registers the envs)
 from sadem.agents.checkpoint import load_low_level
 from sadem.agents.config import get_preset, make_model
 from sadem.cli import main
-from sadem.training.demonstrations import DemonstrationConfig, build_demonstrations
+from sadem.envs.manipulate import HINT
+from sadem.policies.scripted import scripted_hint
+from sadem.training.demonstrations import (
+    DemonstrationConfig,
+    Demonstrations,
+    Transitions,
+    build_demonstrations,
+    with_hints,
+)
 from sadem.training.imitation import ImitationConfig, agreement, differs_from_scripted, imitate
 from sadem.training.loop import demonstration_buffer
 from sadem.training.run import RunConfig, make_vec
@@ -110,3 +119,30 @@ def test_the_corrections_are_the_actions_the_scripted_strategies_would_not_take(
         )
     with pytest.raises(ValueError, match="need 0 <= correction_share <= 1, got 2"):
         ImitationConfig(correction_share=2.0)
+
+
+def test_with_the_scripted_hint_a_student_copies_the_strategies_in_a_few_updates(tmp_path):
+    """The hint preset's student reaches the scripted labels in 120 updates, where the
+    same networks without the hint are still far from them."""
+    path = tmp_path / "stiffness.npz"
+    build_demonstrations(
+        path, replace(SCRIPTED, observe_stiffness=True, episodes=8), progress=False
+    )
+    demos = Transitions.concatenate([Demonstrations.load(path).demonstrated])
+    hinted = with_hints(demos)
+    assert HINT not in demos.obs and hinted.obs[HINT].shape == (len(demos), 128, 4)
+    first = {k: v[0] for k, v in demos.obs.items()}
+    np.testing.assert_array_equal(hinted.obs[HINT][0], scripted_hint(first))
+
+    within = {}
+    for preset in ("cpu-object-stiffness-hint", "cpu-object-stiffness"):
+        imitate(
+            RunConfig(preset=preset, demos=str(path)),
+            tmp_path / preset,
+            ImitationConfig(updates=120, batch_size=16, eval_every=120, held_out=0.3),
+            progress=False,
+        )
+        config = json.loads((tmp_path / preset / "config.json").read_text())
+        within[preset] = config["agreement"]["point_within_1cm"]
+    assert within["cpu-object-stiffness-hint"] >= 0.9
+    assert within["cpu-object-stiffness"] < within["cpu-object-stiffness-hint"] - 0.4

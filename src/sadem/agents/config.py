@@ -16,7 +16,7 @@ from sadem.agents.hybrid import (
     OBJECT_FRAME,
     ObservationSpec,
 )
-from sadem.envs.manipulate import SOFTNESS
+from sadem.envs.manipulate import HINT, SOFTNESS
 from sadem.nets.pointnet2 import CPU, MID, PAPER, PointNet2Config
 
 
@@ -136,6 +136,25 @@ CPU_OBJECT_STIFFNESS = replace(
     spec=replace(CPU_OBJECT.spec, conditions=(*CPU_OBJECT.spec.conditions, SOFTNESS)),
 )
 
+# cpu-object-stiffness that also reads the scripted strategies' proposal at every point
+# (ScriptedHint's "scripted_hint" key: a bump at the proposed point, the proposed
+# direction): copying the reference strategy is one feature away, so the networks'
+# capacity goes to where a demonstrator departs from it.
+CPU_OBJECT_STIFFNESS_HINT = replace(
+    CPU_OBJECT_STIFFNESS,
+    name="cpu-object-stiffness-hint",
+    spec=replace(
+        CPU_OBJECT_STIFFNESS.spec,
+        clouds=(
+            replace(
+                CPU_OBJECT_STIFFNESS.spec.clouds[0],
+                features=(*CPU_OBJECT_STIFFNESS.spec.clouds[0].features, HINT),
+            ),
+            *CPU_OBJECT_STIFFNESS.spec.clouds[1:],
+        ),
+    ),
+)
+
 # cpu-object at twice the width (the MID backbone, two hidden layers of 64).
 MID_OBJECT = AgentConfig(
     name="mid-object",
@@ -225,6 +244,7 @@ PRESETS: dict[str, AgentConfig] = {
     ),
     "cpu-object": CPU_OBJECT,
     "cpu-object-stiffness": CPU_OBJECT_STIFFNESS,
+    "cpu-object-stiffness-hint": CPU_OBJECT_STIFFNESS_HINT,
     # regress-cpu in cpu-object's frame and networks, the contact regressed relative to
     # the object (Manipulate-v0's "object-contact").
     "regress-object": replace(

@@ -61,6 +61,7 @@ from sadem.agents.relabel import (
     upright_cosine,
 )
 from sadem.core.geometry import kabsch_batch
+from sadem.envs.manipulate import HINT
 from sadem.nets.heads import clip_params
 from sadem.nets.pointnet2 import (
     BACKBONES,
@@ -190,6 +191,11 @@ class HybridReplayBuffer(DictReplayBuffer):
                 raise ValueError(
                     f"goal relabelling needs the observation keys {sorted(missing)} "
                     "(Manipulate-v0's); this observation has none of them"
+                )
+            if HINT in observation_space.spaces:
+                raise ValueError(
+                    f"goal relabelling would leave the {HINT!r} observation at the old goal; "
+                    "train a hint preset without it"
                 )
         super().__init__(
             buffer_size,

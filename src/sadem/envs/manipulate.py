@@ -33,6 +33,9 @@ N_DISTANCE_POINTS = 256
 ACTION_MODES = ("point", "contact", "object-contact")
 SOFTNESS = "softness"
 """The observation key of the object's stiffness (``observe_stiffness=True``)."""
+HINT = "scripted_hint"
+"""The observation key of the scripted strategies' proposal, which the env does not give:
+:class:`sadem.policies.scripted.ScriptedHint` adds it for the agents that read it."""
 CONTACT_MODES = ("contact", "object-contact")
 # A contact action's position in [-1, 1]^3 spans the bin: x, y in +-0.3 m, z in [0, 0.3] m.
 CONTACT_SCALE = np.array([0.3, 0.3, 0.15])

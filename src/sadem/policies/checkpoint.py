@@ -10,6 +10,7 @@ import numpy as np
 import torch as th
 
 from sadem.agents.checkpoint import load_low_level
+from sadem.policies.scripted import HINT, scripted_hint
 
 
 class CheckpointPolicy:
@@ -24,8 +25,17 @@ class CheckpointPolicy:
     def load(path: str | Path, preset: str | None = None) -> CheckpointPolicy:
         return checkpoint_policy(load_low_level(path, preset).model)
 
-    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+    def observe(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """``obs`` as the model reads it: checked, with the scripted strategies' proposal
+        (:data:`~sadem.policies.scripted.HINT`) added where the model reads it and the
+        env does not give it."""
         check_observation(obs)
+        if HINT in self.model.observation_space.spaces and HINT not in obs:
+            obs = {**obs, HINT: scripted_hint(obs)}
+        return obs
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        obs = self.observe(obs)
         batch = {k: np.asarray(v)[None] for k, v in obs.items()}
         action, _ = self.model.predict(batch, deterministic=True)
         return np.asarray(action[0])
@@ -57,7 +67,7 @@ class PointScoringPolicy(CheckpointPolicy):
     def point_scores(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """``(N_o,)``: the first critic's Q at every point with the actor's parameters."""
         policy = self.model.policy
-        tensors, _ = policy.obs_to_tensor(obs)
+        tensors, _ = policy.obs_to_tensor(self.observe(obs))
         with th.no_grad():
             _, q = policy.point_scores(policy.batch(tensors))
         return q[0].cpu().numpy()
@@ -65,7 +75,7 @@ class PointScoringPolicy(CheckpointPolicy):
     def point_params(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """``(N_o, P)``: the actor map, the parameters the agent would use at every point."""
         policy = self.model.policy
-        tensors, _ = policy.obs_to_tensor(obs)
+        tensors, _ = policy.obs_to_tensor(self.observe(obs))
         with th.no_grad():
             params = policy.actor(policy.batch(tensors))
         return params[0].cpu().numpy()

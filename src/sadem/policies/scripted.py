@@ -22,16 +22,24 @@ flip's target (standing against a panel) tipping the object up where it lies and
 sliding it there succeeds more often in this simulator than tipping it against the
 panel (400 validation scenes of the box: flip episodes 0.84 against 0.49 rigid, 0.46
 against 0.25 soft). :func:`flip_action` stays the physics check's flip.
+
+:func:`scripted_hint` writes :class:`ScriptedPolicy`'s action as a per-point feature,
+and :class:`ScriptedHint` adds it to Manipulate-v0's observation (key
+:data:`~sadem.envs.manipulate.HINT`), for the agents that read it (the
+``cpu-object-stiffness-hint`` preset).
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 
 from sadem.core.geometry import kabsch
 from sadem.core.types import WALL, check_choice
+from sadem.envs.manipulate import HINT
 
 STROKE = 0.06  # three 2 cm strides
 
@@ -264,3 +272,39 @@ class ScriptedPolicy:
 
     def act(self, obs: dict) -> np.ndarray:
         return STRATEGIES[self.strategy](obs)
+
+
+HINT_RADIUS = 0.01
+
+
+def scripted_hint(obs: dict) -> np.ndarray:
+    """``(N_o, 4)`` float32: :class:`ScriptedPolicy`'s action at ``obs`` as a per-point
+    feature: column 0 is ``exp(-(d / 1 cm)^2)`` of each point's distance ``d`` to the
+    proposed point, columns 1-3 the proposed direction at every point.
+
+    A function of the observation alone, so an agent that reads it sees the reference
+    strategy's choice without having to rediscover it."""
+    action = ScriptedPolicy().act(obs)
+    points = np.asarray(obs["object_points"], dtype=np.float64)
+    d = np.linalg.norm(points - points[int(action[0])], axis=1)
+    bump = np.exp(-((d / HINT_RADIUS) ** 2))
+    return np.column_stack([bump, np.broadcast_to(action[1:], (len(points), 3))]).astype(np.float32)
+
+
+def hint_space(n_object_points: int) -> spaces.Box:
+    """The observation space of :data:`HINT` for ``n_object_points`` points."""
+    low = np.tile(np.array([0.0, -1.0, -1.0, -1.0], np.float32), (n_object_points, 1))
+    return spaces.Box(low, np.ones_like(low), dtype=np.float32)
+
+
+class ScriptedHint(gym.ObservationWrapper):
+    """Manipulate-v0 with the :data:`HINT` key added to every observation."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        observed = dict(env.observation_space.spaces)
+        observed[HINT] = hint_space(observed["object_points"].shape[0])
+        self.observation_space = spaces.Dict(observed)
+
+    def observation(self, observation: dict) -> dict:
+        return {**observation, HINT: scripted_hint(observation)}

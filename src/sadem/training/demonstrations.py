@@ -58,7 +58,7 @@ from sadem.envs.manipulate import CONTACT_MODES, SOFTNESS, contact_action
 from sadem.policies.base import Policy
 from sadem.policies.decision_search import DecisionSearchPolicy
 from sadem.policies.lookahead import LookaheadPolicy, Transition
-from sadem.policies.scripted import ScriptedPolicy
+from sadem.policies.scripted import HINT, ScriptedPolicy, scripted_hint
 from sadem.training.run import DECIDE, MANIPULATE
 
 FORMAT = "sadem.demos/1"
@@ -480,6 +480,21 @@ def _make_env(config: DemonstrationConfig) -> gym.Env:
     )
 
 
+def with_hints(demos: Transitions) -> Transitions:
+    """``demos`` with the scripted strategies' proposal (:data:`HINT`) derived for every
+    observation and next observation (files are recorded without it)."""
+
+    def derive(observations: dict[str, np.ndarray]) -> np.ndarray:
+        rows = ({k: v[t] for k, v in observations.items()} for t in range(len(demos)))
+        return np.stack([scripted_hint(o) for o in rows]) if len(demos) else np.zeros((0,))
+
+    return replace(
+        demos,
+        obs={**demos.obs, HINT: derive(demos.obs)},
+        next_obs={**demos.next_obs, HINT: derive(demos.next_obs)},
+    )
+
+
 def fill_buffer(buffer: Any, demos: Transitions) -> None:
     """Add every transition of ``demos`` to a replay buffer of one env (a
     :class:`~sadem.agents.td3.HybridReplayBuffer` plans each one's geometry with its
@@ -487,6 +502,8 @@ def fill_buffer(buffer: Any, demos: Transitions) -> None:
     if buffer.n_envs != 1:
         raise ValueError(f"transitions fill a buffer of one env, got n_envs={buffer.n_envs}")
     spaces = buffer.observation_space.spaces
+    if HINT in spaces and HINT not in demos.obs:
+        demos = with_hints(demos)
     for key, space in spaces.items():
         if key not in demos.obs:
             hint = " (build them with --observe-stiffness)" if key == SOFTNESS else ""

@@ -30,6 +30,7 @@ from sadem.agents.config import AgentConfig
 from sadem.core.types import check_choice
 from sadem.envs.manipulate import SOFTNESS
 from sadem.evaluation.rollout import Record, decision_record
+from sadem.policies.scripted import HINT, ScriptedHint
 
 MANIPULATE = "sadem/Manipulate-v0"
 DECIDE = "sadem/Decide-v0"
@@ -115,8 +116,13 @@ def _synthetic(run: RunConfig, agent: AgentConfig) -> gym.Env:
     return PerPointPushEnv(agent.n_object_points, agent.n_env_points, action_type=run.action_type)
 
 
+def reads_hint(agent: AgentConfig) -> bool:
+    """Whether ``agent`` reads the scripted strategies' proposal (:data:`HINT`)."""
+    return any(HINT in cloud.features for cloud in agent.spec.clouds)
+
+
 def _manipulate(run: RunConfig, agent: AgentConfig) -> gym.Env:
-    return gym.make(
+    env = gym.make(
         MANIPULATE,
         **run.scene(),
         n_object_points=agent.n_object_points,
@@ -125,6 +131,7 @@ def _manipulate(run: RunConfig, agent: AgentConfig) -> gym.Env:
         adhesive=run.adhesive,
         observe_stiffness=SOFTNESS in agent.spec.conditions,
     )
+    return ScriptedHint(env) if reads_hint(agent) else env
 
 
 def _decide(run: RunConfig, agent: AgentConfig) -> gym.Env:
