@@ -69,7 +69,9 @@
 # imitate, 10 000 updates); the lookahead's corrections at the states that student reaches
 # on 400 scenes; a second student imitating both files, which is the result
 # (RUNS_DIR/imitation_SET_1/checkpoints/model_0.zip; the shipped low_single is this
-# chain's second student on the single object). About 45-55 minutes of one core.
+# chain's second student on the single object). The second student also reads the
+# scripted strategies' proposal at every point (preset cpu-object-stiffness-hint); the
+# first does not. About 45-55 minutes of one core.
 #
 #   bash scripts/train_low_level.sh single-imitation|cuboid-imitation|train-imitation
 #
@@ -105,22 +107,23 @@ case "$set_name" in
         demos="$runs/demos_${objects}_lookahead_stiffness.npz"
         corrections="$runs/demos_${objects}_corrections_student0.npz"
         students=("$runs/imitation_${objects}_0" "$runs/imitation_${objects}_1")
-        imitate() {  # OUT FILE...: a student, unless OUT holds one already
-            local out="$1"
-            shift
+        imitate() {  # OUT PRESET FILE...: a student, unless OUT holds one already
+            local out="$1" preset="$2"
+            shift 2
             [ -f "$out/checkpoints/model_0.zip" ] || sadem train imitate --out "$out" \
-                --objects "$objects" --demos "$@" --updates 10000 --eval-every 2500 --no-progress
+                --preset "$preset" --objects "$objects" --demos "$@" --updates 10000 \
+                --eval-every 2500 --no-progress
         }
         stiffness_demos "$demos"
-        imitate "${students[0]}" "$demos"
+        imitate "${students[0]}" cpu-object-stiffness "$demos"
         corrections_of "${students[0]}/checkpoints/model_0.zip" "$corrections"
-        imitate "${students[1]}" "$demos" "$corrections"
+        imitate "${students[1]}" cpu-object-stiffness-hint "$demos" "$corrections"
         if [ "$set_name" = "$objects-imitation" ]; then
             echo "${students[1]}/checkpoints/model_0.zip"
             exit 0
         fi
         exec sadem train low --out "$run_dir" --objects "$objects" "${rl_flags[@]}" \
-            --preset cpu-object-stiffness "${rl_recipe[@]}" --margin-weight 0.1 \
+            --preset cpu-object-stiffness-hint "${rl_recipe[@]}" --margin-weight 0.1 \
             --demos "$demos" "$corrections" \
             --init-from "${students[1]}/checkpoints/model_0.zip" --learning-starts 2000
         ;;

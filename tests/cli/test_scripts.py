@@ -168,6 +168,8 @@ def test_train_low_level_imitation_chains_two_students_and_optionally_rl(tmp_pat
     assert dagger[dagger.index("--out") + 1] == corrections
     assert second[second.index("--out") + 1] == students[1]
     assert second[second.index("--demos") + 1 :][:2] == [demos, corrections]
+    assert first[first.index("--preset") + 1] == "cpu-object-stiffness"
+    assert second[second.index("--preset") + 1] == "cpu-object-stiffness-hint"
 
     with_rl = tmp_path / "with_rl"
     calls = _script_commands(with_rl, "train_low_level.sh", "cuboid-imitation-rl")
@@ -184,6 +186,7 @@ def test_train_low_level_imitation_chains_two_students_and_optionally_rl(tmp_pat
     ]
     assert train_cmd[train_cmd.index("--objects") + 1] == "cuboid"
     assert train_cmd[train_cmd.index("--out") + 1] == str(runs / "low_cuboid_imitation")
+    assert train_cmd[train_cmd.index("--preset") + 1] == "cpu-object-stiffness-hint"
 
     # A student already on disk is not trained again; a started RL run only resumes.
     skipped = tmp_path / "skipped"
