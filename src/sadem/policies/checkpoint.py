@@ -27,8 +27,8 @@ class CheckpointPolicy:
 
     def observe(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """``obs`` as the model reads it: checked, with the scripted strategies' proposal
-        (:data:`~sadem.policies.scripted.HINT`) added where the model reads it and the
-        env does not give it."""
+        (:func:`~sadem.policies.scripted.scripted_hint`) added where the model reads it
+        and the env does not give it."""
         check_observation(obs)
         if HINT in self.model.observation_space.spaces and HINT not in obs:
             obs = {**obs, HINT: scripted_hint(obs)}

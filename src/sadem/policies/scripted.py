@@ -274,7 +274,7 @@ class ScriptedPolicy:
         return STRATEGIES[self.strategy](obs)
 
 
-HINT_RADIUS = 0.01
+HINT_RADIUS = 0.01  # metres: the bump's width, the 1 cm that counts as the same point
 
 
 def scripted_hint(obs: dict) -> np.ndarray:

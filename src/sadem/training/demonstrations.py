@@ -485,8 +485,11 @@ def with_hints(demos: Transitions) -> Transitions:
     observation and next observation (files are recorded without it)."""
 
     def derive(observations: dict[str, np.ndarray]) -> np.ndarray:
-        rows = ({k: v[t] for k, v in observations.items()} for t in range(len(demos)))
-        return np.stack([scripted_hint(o) for o in rows]) if len(demos) else np.zeros((0,))
+        rows = [
+            scripted_hint({k: v[t] for k, v in observations.items()}) for t in range(len(demos))
+        ]
+        n_points = observations["object_points"].shape[1]
+        return np.stack(rows) if rows else np.zeros((0, n_points, 4), np.float32)
 
     return replace(
         demos,
