@@ -43,7 +43,7 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
 
 
 def test_shipped_checkpoints_load_with_their_presets():
-    loaded = load_checkpoint(shipped_low_level("single"), "cpu-object-stiffness")
+    loaded = load_checkpoint(shipped_low_level("single"), "cpu-object-stiffness-hint")
     assert loaded.meta.trained_on["objects"] == "single"
     assert isinstance(loaded.model, HybridTD3)
     # The cuboid set has no agent of its own: it takes the single-object one.
@@ -420,6 +420,6 @@ def test_a_resume_keeps_the_saved_settings_unless_a_flag_is_given(tmp_path):
 
 def test_shipped_single_agent_is_an_imitation_student():
     # The second student of train_low_level.sh single-imitation: no env steps, one network.
-    loaded = load_checkpoint(shipped_low_level("single"), "cpu-object-stiffness")
+    loaded = load_checkpoint(shipped_low_level("single"), "cpu-object-stiffness-hint")
     assert loaded.model.num_timesteps == 0 and loaded.meta.averaged_from == []
     assert loaded.meta.trained_on["objects"] == "single"
