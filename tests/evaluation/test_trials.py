@@ -5,8 +5,9 @@ import math
 import pytest
 
 from sadem.agents.checkpoint import load_low_level, shipped_low_level
-from sadem.envs.manipulate import ManipulateEnv
+from sadem.envs.manipulate import HINT, ManipulateEnv
 from sadem.evaluation.trials import make_trial_fn
+from sadem.policies.checkpoint import checkpoint_policy
 
 
 def test_env_kwargs_follow_the_checkpoint():
@@ -17,7 +18,11 @@ def test_env_kwargs_follow_the_checkpoint():
     assert kwargs["n_env_points"] == spaces["env_points"].shape[0]
     env = ManipulateEnv(objects=["box"], **kwargs)
     obs, _ = env.reset(seed=0)
-    assert checkpoint.model.observation_space.contains(obs)
+    # The env gives every key but the scripted proposal, which the policy adds itself.
+    assert set(spaces) - set(obs) <= {HINT}
+    assert checkpoint.model.observation_space.contains(
+        checkpoint_policy(checkpoint.model).observe(obs)
+    )
     env.close()
 
 
