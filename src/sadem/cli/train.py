@@ -59,8 +59,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     low.add_argument(
         "--preset",
         default=None,
-        help="cpu | cpu-object | cpu-object-stiffness | mid-object | mid-object-stiffness | paper "
-        "(new runs; default cpu)",
+        help="cpu | cpu-object | cpu-object-stiffness | cpu-object-stiffness-hint | mid-object | "
+        "mid-object-stiffness | paper (new runs; default cpu)",
     )
     _run_flags(low)
     low.set_defaults(func=_train, level="low")
