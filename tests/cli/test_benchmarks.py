@@ -141,3 +141,18 @@ def test_outcome_chaos_turns_pushes_within_the_angle_and_replays_at_zero():
         env.close()
     assert row["mixed"] == 0.0
     assert row["always"] + row["never"] == 1.0
+
+
+def test_scripted_hint_bench_times_every_stage_on_the_states_it_collects():
+    out = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "scripted_hint.py"), "--states", "6", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    figures = json.loads(out.stdout)
+    assert figures["states"] == 6
+    for key in ("env_step_ms", "scripted_action_ms", "scripted_hint_ms", "student_act_ms"):
+        assert figures[key] > 0, key
+    ratio = figures["scripted_hint_ms"] / figures["env_step_ms"]
+    assert figures["hint_over_env_step"] == pytest.approx(ratio)
