@@ -77,9 +77,9 @@
 #
 # single-imitation-rl, cuboid-imitation-rl, train-imitation-rl: SET-imitation, then
 # SET-corrections' RL recipe started from the second student, with both files as its
-# demonstrations (RUNS_DIR/low_SET_imitation). From a student of the scripted reference
-# that pokes toward flip targets, the RL step lost a little instead of adding
-# (benchmarks/RESULTS_train.md), so the shipped agent is the student.
+# demonstrations (RUNS_DIR/low_SET_imitation). From a student without the scripted
+# proposal and from one that reads it, the RL step lost instead of adding (the latter
+# 0.031 in 55 minutes; benchmarks/RESULTS_train.md), so the shipped agent is the student.
 #
 #   bash scripts/train_low_level.sh single-imitation-rl|cuboid-imitation-rl|train-imitation-rl
 set -euo pipefail
