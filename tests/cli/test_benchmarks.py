@@ -156,3 +156,21 @@ def test_scripted_hint_bench_times_every_stage_on_the_states_it_collects():
         assert figures[key] > 0, key
     ratio = figures["scripted_hint_ms"] / figures["env_step_ms"]
     assert figures["hint_over_env_step"] == pytest.approx(ratio)
+
+
+def test_poke_band_pairs_every_band_with_the_first_on_the_same_scenes():
+    from sadem.agents.config import get_preset
+    from sadem.training.run import env_factory
+
+    bench = load_script("poke_band")
+    env = env_factory(RunConfig(layout="fixed"), get_preset("cpu"))()
+    try:
+        seeds = [1_000_000, 1_000_001, 1_000_002]
+        first, again = bench.play(env, 0.006, seeds), bench.play(env, 0.006, seeds)
+    finally:
+        env.close()
+    assert [r["success"] for r in first] == [r["success"] for r in again]
+    row = bench.summary(again, first)
+    assert row["vs_first"] == 0.0 and row["vs_first_se"] == 0.0
+    flipped = [{**r, "success": not r["success"]} for r in first]
+    assert bench.summary(flipped, first)["success_rate"] == 1.0 - row["success_rate"]

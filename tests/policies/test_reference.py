@@ -122,3 +122,30 @@ def test_an_upside_down_object_tips_over_its_long_side_toward_its_target():
         np.testing.assert_allclose(_tip_axis(z_axis, points, shift), [0.0, -1.0, 0.0], atol=1e-9)
     tilted = np.array([0.6, 0.0, -0.8])  # not upside down: the z axis's own direction
     np.testing.assert_allclose(_tip_axis(tilted, points, shift), [1.0, 0.0, 0.0])
+
+
+def test_the_poke_presses_within_its_band_of_the_face_top():
+    import gymnasium as gym
+
+    from sadem.policies.scripted import _pose_error, _tip_axis
+
+    env = gym.make("sadem/Manipulate-v0", n_object_points=128, n_env_points=64)
+    chosen = {}
+    try:
+        for seed in range(4):
+            obs, _ = env.reset(seed=seed)
+            z_axis, _, shift, _ = _pose_error(obs)
+            points = obs["object_points"]
+            u = _tip_axis(z_axis, points.astype(np.float64), shift)
+            face = obs["object_normals"] @ u > 0.8
+            top = points[face, 2].max()
+            for band in (0.002, 0.03):
+                i = int(ScriptedPolicy(poke_band=band).act(obs)[0])
+                assert face[i] and points[i, 2] > top - band - 1e-6, (seed, band)
+                chosen[seed, band] = i
+    finally:
+        env.close()
+    assert any(chosen[s, 0.002] != chosen[s, 0.03] for s in range(4))
+    assert ScriptedPolicy().poke_band == pytest.approx(0.006)
+    with pytest.raises(ValueError, match="poke_band must be in .* got 0.0"):
+        ScriptedPolicy(poke_band=0.0)

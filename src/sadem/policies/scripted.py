@@ -172,11 +172,15 @@ def planar_push(obs: dict, yaw_tol: float = np.deg2rad(8.0)) -> np.ndarray:
 
 
 POKE_ELEVATION = np.deg2rad(20.0)
+POKE_BAND = 0.006
+"""Metres below the top of the pushed face within which the poke picks its point (the
+most central one there)."""
 
 
-def poke_action(obs: dict) -> np.ndarray:
+def poke_action(obs: dict, band: float = POKE_BAND) -> np.ndarray:
     """Tip the object up (push high on the face its z axis points out of, forward and
-    upward so that the finger follows the face as it rises), then place it."""
+    upward so that the finger follows the face as it rises), then place it. The point is
+    the most central one within ``band`` metres of the face's top."""
     z_axis, centre, shift, _ = _pose_error(obs)
     if z_axis[2] > np.cos(np.deg2rad(25.0)):
         return planar_push(obs)
@@ -188,7 +192,7 @@ def poke_action(obs: dict) -> np.ndarray:
         on_face = normals @ u > 0.3
     top = points[on_face, 2].max() if on_face.any() else points[:, 2].max()
     lateral = np.abs((points[:, :2] - centre[:2]) @ np.array([-u[1], u[0]]))
-    i = _pick(points, on_face & (points[:, 2] > top - 0.006), lateral)
+    i = _pick(points, on_face & (points[:, 2] > top - band), lateral)
     if i is None:
         i = int(np.argmax(points[:, 2]))
     return _action(i, -np.cos(POKE_ELEVATION) * u + np.r_[0.0, 0.0, np.sin(POKE_ELEVATION)])
@@ -226,10 +230,10 @@ def _panel_normal(obs: dict, near_xy: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return np.r_[normal, 0.0], w
 
 
-def flip_action(obs: dict) -> np.ndarray:
+def flip_action(obs: dict, band: float = POKE_BAND) -> np.ndarray:
     """Turn the lying object until the face that must end on top faces away from the
     panel by its target, bring it one height off the panel, then tip it over toward the
-    panel, which catches it standing; then place it."""
+    panel (:func:`poke_action` with ``band``), which catches it standing; then place it."""
     z_axis, centre, shift, _ = _pose_error(obs)
     if z_axis[2] > np.cos(np.deg2rad(25.0)):
         return planar_push(obs)
@@ -246,7 +250,7 @@ def flip_action(obs: dict) -> np.ndarray:
     excess = gap - (height - FLIP_LANDING_SLACK)
     if excess > FLIP_GAP_TOL:
         return slide_push(obs, -excess * n[:2], centre)
-    return poke_action(obs)
+    return poke_action(obs, band)
 
 
 FLIP_YAW_TOL = np.deg2rad(12.0)
@@ -263,15 +267,21 @@ class ScriptedPolicy:
     toward either action type's target (a flip's too, see the module's note), or
     ``"flip"``, the panel flip.
 
+    ``poke_band`` (metres, default :data:`POKE_BAND` when the policy is made): how far
+    below the top of the pushed face the poke may press.
+
     Deterministic: the same observation gives the same action.
     """
 
-    def __init__(self, strategy: str = "poke") -> None:
+    def __init__(self, strategy: str = "poke", poke_band: float | None = None) -> None:
         check_choice("strategy", strategy, tuple(STRATEGIES))
         self.strategy = strategy
+        self.poke_band = POKE_BAND if poke_band is None else float(poke_band)
+        if not 0.0 < self.poke_band < 0.1:
+            raise ValueError(f"poke_band must be in (0, 0.1) m, got {poke_band}")
 
     def act(self, obs: dict) -> np.ndarray:
-        return STRATEGIES[self.strategy](obs)
+        return STRATEGIES[self.strategy](obs, self.poke_band)
 
 
 HINT_RADIUS = 0.01  # metres: the bump's width, the 1 cm that counts as the same point
