@@ -174,3 +174,18 @@ def test_poke_band_pairs_every_band_with_the_first_on_the_same_scenes():
     assert row["vs_first"] == 0.0 and row["vs_first_se"] == 0.0
     flipped = [{**r, "success": not r["success"]} for r in first]
     assert bench.summary(flipped, first)["success_rate"] == 1.0 - row["success_rate"]
+
+
+def test_poke_friction_bound_reads_the_lying_box_and_separates_thin_from_thick():
+    bench = load_script("poke_friction")
+    assert bench.needed_friction(0.09, 0.06, 0.0) == pytest.approx(0.09 / 0.12)
+    assert bench.needed_friction(0.09, 0.06, 0.1) < bench.needed_friction(0.09, 0.06, 0.0)
+    corners = np.array([[x, y, z] for x in (0, 0.09) for y in (0, 0.16) for z in (0, 0.07)])
+    length, height = bench.pose_bound(corners, np.array([1.0, 0.0, 0.0]), band=0.006)
+    assert length == pytest.approx(0.09) and height == pytest.approx(0.064)
+    from sadem.sim.objects import get_object
+
+    box = bench.object_bound(get_object("box"), (0.75, 1.0), 0.1)
+    book = bench.object_bound(get_object("book"), (0.75, 1.0), 0.1)
+    assert box["mu_min"] < 0.75 and box["tippable_share"] == 1.0
+    assert book["mu_min"] > 1.0 and book["tippable_share"] == 0.0
