@@ -9,12 +9,14 @@ Each scene costs about 3500 env steps (128 points x 27 directions), 10-20 s on o
 import argparse
 import json
 
-import gymnasium as gym
 import torch
 
 import sadem  # noqa: F401  (registers the envs)
+from sadem.agents.checkpoint import load_low_level
+from sadem.agents.config import get_preset
 from sadem.evaluation.oracle import one_step_oracle, summarize
-from sadem.policies.checkpoint import CheckpointPolicy
+from sadem.policies.checkpoint import checkpoint_policy
+from sadem.training.run import RunConfig, env_factory
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -25,14 +27,18 @@ if __name__ == "__main__":
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    agent = CheckpointPolicy.load(args.checkpoint)
-    space = agent.model.observation_space
-    env = gym.make(
-        "sadem/Manipulate-v0",
-        objects=args.objects,
+    checkpoint = load_low_level(args.checkpoint)
+    agent = checkpoint_policy(checkpoint.model)
+    space = checkpoint.model.observation_space
+    # The env the checkpoint observes (e.g. its stiffness), unwrapped for snapshots; a
+    # hint the model reads is added by the policy itself.
+    preset = get_preset(
+        checkpoint.meta.preset,
         n_object_points=space["object_points"].shape[0],
         n_env_points=space["env_points"].shape[0],
-    ).unwrapped
+    )
+    run = RunConfig(preset=preset.name, objects=args.objects, layout="fixed")
+    env = env_factory(run, preset)().unwrapped
     seeds = range(args.seed, args.seed + args.scenes)
     summary = summarize(one_step_oracle(env, agent, agent.point_params, seeds, progress=True))
     env.close()
