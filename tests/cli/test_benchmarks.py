@@ -189,3 +189,19 @@ def test_poke_friction_bound_reads_the_lying_box_and_separates_thin_from_thick()
     book = bench.object_bound(get_object("book"), (0.75, 1.0), 0.1)
     assert box["mu_min"] < 0.75 and box["tippable_share"] == 1.0
     assert book["mu_min"] > 1.0 and book["tippable_share"] == 0.0
+
+
+def test_friction_bins_count_each_episode_once_per_stiffness():
+    bench = load_script("friction_bins")
+    records = [
+        {"success": True, "stiffness": "soft", "floor_friction": 1.0},  # the top edge: last bin
+        {"success": False, "stiffness": "soft", "floor_friction": 0.75},
+        {"success": True, "stiffness": "soft", "floor_friction": 0.76},
+        {"success": True, "stiffness": "rigid", "floor_friction": 0.9},
+    ]
+    table = bench.binned(records, np.linspace(0.75, 1.0, 3))
+    assert [r["episodes"] for r in table["soft"]] == [2, 1]
+    assert [r["success_rate"] for r in table["soft"]] == [0.5, 1.0]
+    assert table["rigid"][1]["success_rate"] == 1.0 and table["rigid"][0]["episodes"] == 0
+    with pytest.raises(ValueError, match="record 0 has no floor_friction"):
+        bench.binned([{"success": True, "stiffness": "soft"}], np.linspace(0.75, 1.0, 3))

@@ -90,6 +90,16 @@ def test_info_carries_the_task_description():
     assert 40.0 <= info["k_s"] <= 160.0
     _, info = env.reset(seed=0, options={"stiffness": "rigid", "action_type": "poke"})
     assert info["k_s"] == np.inf and info["action_type"] == "poke"
+    drawn = []
+    for seed in range(3):
+        _, info = env.reset(seed=seed)
+        assert 0.75 <= info["floor_friction"] <= 1.0
+        nominal = env.unwrapped._scene.nominal_mass
+        assert 0.8 * nominal - 1e-9 <= info["mass"] <= 1.2 * nominal + 1e-9
+        _, _, _, _, after = env.step(np.r_[0.0, 0.0, 0.0, -1.0])
+        assert (after["mass"], after["floor_friction"]) == (info["mass"], info["floor_friction"])
+        drawn.append(info["floor_friction"])
+    assert len(set(drawn)) == 3  # drawn per episode
     env.close()
 
 

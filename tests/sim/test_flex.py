@@ -152,6 +152,8 @@ def test_a_soft_episode_under_flex_steps_a_deformable_box():
     obs, reward, *_, info = env.step(np.r_[0.0, 0.0, 0.0, -1.0])
     assert env.observation_space.contains(obs) and np.isfinite(reward)
     assert info["mujoco_warnings"] == 0
+    assert info["mass"] == pytest.approx(scene.nominal_node_mass.sum(), rel=0.21)
+    assert 0.75 <= info["floor_friction"] <= 1.0
 
 
 @pytest.mark.parametrize("name", ["can", "chamfered_box", "spool"])

@@ -123,8 +123,9 @@ class ManipulateEnv(BinEnv):
     ``is_success``, ``out_of_bounds``, and ``upright`` (z up within 20 degrees, wherever
     the object stands), with ``distance`` (m), ``stiffness``, ``k_s``, ``action_type``,
     ``object``, ``steps``, ``blocked`` (the pre-contact pose was inside an obstacle:
-    no push) and ``mujoco_warnings`` (MuJoCo's warnings since the episode was staged:
-    instabilities, contact buffer overflows).
+    no push), ``mujoco_warnings`` (MuJoCo's warnings since the episode was staged:
+    instabilities, contact buffer overflows), and the episode's drawn ``mass`` (kg) and
+    ``floor_friction``, which the observation does not show.
 
     ## Arguments
     * ``objects``: a set name (``single``, ``cuboid``, ``cylinder``, ``train``,
@@ -446,6 +447,7 @@ class ManipulateEnv(BinEnv):
         success: bool = False,
         out_of_bounds: bool = False,
     ) -> dict:
+        mass, floor_friction = self._scene.physics
         return {
             "is_success": bool(success),
             "distance": float(distance),
@@ -458,6 +460,8 @@ class ManipulateEnv(BinEnv):
             "out_of_bounds": bool(out_of_bounds),
             "upright": bool(upright),
             "mujoco_warnings": int(sum(w.number for w in self._scene.data.warning)),
+            "mass": mass,
+            "floor_friction": floor_friction,
         }
 
     def _check_shared(self, episode: Episode, options: dict) -> None:

@@ -42,6 +42,7 @@ class EpisodeResult(NamedTuple):
             "out_of_bounds": bool(info.get("out_of_bounds", False)),
             "upright": bool(info.get("upright", False)),
             "mujoco_warnings": int(info.get("mujoco_warnings", 0)),
+            "floor_friction": info.get("floor_friction"),
         }
 
 

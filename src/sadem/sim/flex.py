@@ -328,6 +328,13 @@ class FlexScene(Scene):
 
     # -- physical properties -------------------------------------------------------
 
+    @property
+    def physics(self) -> tuple[float, float]:
+        """The episode's ``(mass, floor_friction)``: the nodes' mass together."""
+        m = self.model
+        mass = float(m.body_mass[self.node_bodies].sum())
+        return mass, float(m.geom_friction[self.floor_geom, 0])
+
     def set_physics(self, mass: float, floor_friction: float) -> None:
         """Object mass (spread over the nodes as compiled) and floor-object friction."""
         m = self.model

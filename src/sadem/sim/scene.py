@@ -475,6 +475,12 @@ class Scene:
         mujoco.mj_setConst(m, self.data)
         self.panels = panels
 
+    @property
+    def physics(self) -> tuple[float, float]:
+        """The episode's ``(mass, floor_friction)`` as :meth:`set_physics` wrote them."""
+        m = self.model
+        return float(m.body_mass[self.object_body]), float(m.geom_friction[self.floor_geom, 0])
+
     def set_physics(self, mass: float, floor_friction: float) -> None:
         """Object mass (inertia scaled along) and floor-object friction for an episode."""
         m = self.model
