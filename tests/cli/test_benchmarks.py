@@ -205,3 +205,29 @@ def test_friction_bins_count_each_episode_once_per_stiffness():
     assert table["rigid"][1]["success_rate"] == 1.0 and table["rigid"][0]["episodes"] == 0
     with pytest.raises(ValueError, match="record 0 has no floor_friction"):
         bench.binned([{"success": True, "stiffness": "soft"}], np.linspace(0.75, 1.0, 3))
+
+
+def test_soft_candidates_replays_the_scripted_episode_and_describes_in_the_object_frame():
+    from sadem.agents.config import get_preset
+    from sadem.evaluation.rollout import run_episode
+    from sadem.policies.scripted import ScriptedPolicy
+    from sadem.training.run import env_factory
+
+    bench = load_script("soft_candidates")
+    env = env_factory(RunConfig(layout="fixed"), get_preset("cpu"))()
+    try:
+        played = run_episode(env, ScriptedPolicy(), 1_000_000).info["is_success"]
+        obs, _ = env.reset(seed=1_000_000)
+        snapshot = env.unwrapped.snapshot()
+        first = ScriptedPolicy().act(obs)
+        assert bench.rollout(env.unwrapped, snapshot, first) == played
+        row = bench.describe(obs, first)
+    finally:
+        env.close()
+    assert set(row) == set(bench.FEATURES)
+    assert row["normal_along"] > 0.8 and row["height"] > 0.8  # the poke: high on the +u face
+    assert abs(row["azimuth"]) < 1.0 and row["elevation"] == pytest.approx(20.0, abs=0.5)
+    assert bench.quartiles([]) is None and bench.quartiles([1.0, 2.0, 3.0]) == [1.5, 2.0, 2.5]
+    assert bench.face(row) == "+u"
+    assert bench.face({**row, "normal_along": -0.9}) == "-u"
+    assert bench.face({**row, "normal_along": 0.0, "normal_up": 1.0}) == "top"
