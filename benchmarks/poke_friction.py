@@ -24,12 +24,11 @@ import argparse
 import json
 
 import numpy as np
-from tqdm import tqdm
 
 import sadem  # noqa: F401  (registers the envs)
 from sadem.agents.config import get_preset
 from sadem.envs.episode import Randomization
-from sadem.evaluation.rollout import run_episode
+from sadem.evaluation.rollout import evaluate
 from sadem.policies.scripted import POKE_BAND, ScriptedPolicy, _tip_axis
 from sadem.priors.grasp import GripperSpec
 from sadem.priors.poses import initial_candidates, stable_poses
@@ -80,19 +79,15 @@ def object_bound(obj: ObjectSpec, mu_range: tuple[float, float], finger: float) 
 def measured(name: str, episodes: int, seed: int) -> dict:
     """The scripted reference's success and upright rates on ``episodes`` scenes."""
     env = env_factory(RunConfig(objects=name, layout="fixed"), get_preset("cpu"))()
-    policy = ScriptedPolicy()
     try:
-        rows = [
-            run_episode(env, policy, seed + i).record()
-            for i in tqdm(range(episodes), desc=name, leave=False)
-        ]
+        result = evaluate(ScriptedPolicy(), env, episodes, seed, progress=True)
     finally:
         env.close()
-    rigid = [r["success"] for r in rows if r["stiffness"] == "rigid"]
+    rigid = result["success_rate_rigid"]
     return {
-        "success_rate": float(np.mean([r["success"] for r in rows])),
-        "success_rate_rigid": float(np.mean(rigid)) if rigid else float("nan"),
-        "upright_rate": float(np.mean([r["upright"] for r in rows])),
+        "success_rate": result["success_rate"],
+        "success_rate_rigid": float("nan") if rigid is None else rigid,
+        "upright_rate": result["upright_rate"],
     }
 
 
