@@ -231,3 +231,60 @@ def test_soft_candidates_replays_the_scripted_episode_and_describes_in_the_objec
     assert bench.face(row) == "+u"
     assert bench.face({**row, "normal_along": -0.9}) == "-u"
     assert bench.face({**row, "normal_along": 0.0, "normal_up": 1.0}) == "top"
+
+
+def test_friction_blind_chooses_on_one_half_of_the_floors_and_scores_on_the_other():
+    bench = load_script("friction_blind")
+    np.testing.assert_allclose(bench.floors(4), [0.78125, 0.84375, 0.90625, 0.96875])
+    scripted_wins_ties = np.array([[1, 0, 0, 1], [0, 1, 1, 0]], bool)
+    assert bench.cross_fit(scripted_wins_ties) == 0.5  # each half picks the scripted action
+    better = np.array([[1, 0, 0, 0], [1, 1, 1, 1]], bool)
+    assert bench.cross_fit(better) == 1.0
+    lucky = np.array([[0, 0, 0, 0], [1, 0, 0, 0], [0, 1, 0, 0]], bool)
+    assert bench.cross_fit(lucky) == 0.0  # a success on the choosing floors only pays nothing
+    rows = [
+        {
+            "stiffness": "soft",
+            "action_type": "poke",
+            "scripted": 0.5,
+            "blind": 0.75,
+            "knowing": 1.0,
+        },
+        {
+            "stiffness": "soft",
+            "action_type": "poke",
+            "scripted": 0.25,
+            "blind": 0.25,
+            "knowing": 0.5,
+        },
+        {
+            "stiffness": "rigid",
+            "action_type": "flip",
+            "scripted": 1.0,
+            "blind": 1.0,
+            "knowing": 1.0,
+        },
+    ]
+    summary = bench.summarize(rows)
+    assert set(summary) == {"all", "soft_poke", "rigid_flip"}
+    assert summary["soft_poke"]["gain"] == 0.125 and summary["rigid_flip"]["gain_se"] is None
+    assert summary["all"]["knowing"] == pytest.approx(2.5 / 3)
+
+
+def test_friction_blind_replays_the_scripted_episode_on_its_own_floor():
+    from sadem.agents.config import get_preset
+    from sadem.evaluation.rollout import run_episode
+    from sadem.policies.scripted import ScriptedPolicy
+    from sadem.training.run import env_factory
+
+    bench = load_script("friction_blind")
+    env = env_factory(RunConfig(layout="fixed"), get_preset("cpu"))()
+    try:
+        played = run_episode(env, ScriptedPolicy(), 1_000_003).info
+        obs, info = env.unwrapped.reset(seed=1_000_003)
+        snapshot = env.unwrapped.snapshot()
+        first = ScriptedPolicy().act(obs)
+        mu = info["floor_friction"]
+        assert bench.rollout(env.unwrapped, snapshot, first, mu) == played["is_success"]
+    finally:
+        env.close()

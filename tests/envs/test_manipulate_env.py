@@ -246,6 +246,32 @@ def test_restoring_a_snapshot_replays_the_same_steps(adhesive):
     env.close()
 
 
+def test_a_snapshot_replays_on_another_floor_and_its_own_floor_replays_exactly():
+    env = small_env(stiffness="rigid", action_type="poke")
+    obs, info = env.reset(seed=3)
+    snapshot = env.snapshot()
+    first = env.step(poke_action(obs))
+
+    env.restore(snapshot)
+    env.set_floor_friction(info["floor_friction"])  # the same floor: the same step
+    again = env.step(poke_action(obs))
+    np.testing.assert_array_equal(first[0]["object_points"], again[0]["object_points"])
+
+    env.restore(snapshot)
+    env.set_floor_friction(0.2)  # a slippery floor: the poke slides the box instead
+    slid = env.step(poke_action(obs))
+    assert slid[4]["floor_friction"] == 0.2
+    assert not np.array_equal(slid[0]["object_points"], first[0]["object_points"])
+    env.restore(snapshot)
+    assert env.step(poke_action(obs))[4]["floor_friction"] == 0.2  # restore keeps it
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="floor_friction must be finite and > 0"):
+            env.set_floor_friction(bad)
+    _, redrawn = env.reset(seed=3)
+    assert redrawn["floor_friction"] == info["floor_friction"]
+    env.close()
+
+
 def test_the_human_viewer_says_clearly_when_there_is_no_display(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

@@ -359,6 +359,21 @@ class ManipulateEnv(BinEnv):
         self._obs_normals = snapshot.obs_normals.copy()
         self.np_random.bit_generator.state = snapshot.rng_state
 
+    def set_floor_friction(self, floor_friction: float) -> None:
+        """Change this episode's floor friction (hidden from the observation) from the
+        next step on, e.g. to ask what an action does from a snapshot on another floor;
+        :meth:`restore` keeps it and the next reset draws it again.
+
+        Raises:
+            ValueError: ``floor_friction`` is not a finite positive number.
+        """
+        self._require_reset("set_floor_friction")
+        if not np.isfinite(floor_friction) or floor_friction <= 0:
+            raise ValueError(f"floor_friction must be finite and > 0, got {floor_friction!r}")
+        # Not Scene.set_physics: its mj_setConst leaves the data at qpos0. Friction
+        # enters no derived constant, so writing it is enough.
+        self._scene.model.geom_friction[self._scene.floor_geom, 0] = float(floor_friction)
+
     # -- rendering -------------------------------------------------------------------
 
     def _tick(self) -> None:

@@ -162,7 +162,7 @@ class LookaheadPolicy:
         tried = [base_action, *(np.asarray(a, np.float32) for a in also)]
         best: SearchResult | None = None
         best_key: tuple | None = None
-        for action in [*tried, *self._candidates(obs, base_action)]:
+        for action in [*tried, *self.propose(obs, base_action)]:
             outcome, rollout = self._rollout(snapshot, obs, action)
             wins = int(outcome.success) + sum(
                 self._rollout(snapshot, obs, action, turned=True)[0].success
@@ -205,7 +205,9 @@ class LookaheadPolicy:
         distance = 1.0 if info["out_of_bounds"] else float(info["distance"])
         return RolloutOutcome(bool(info["is_success"]), distance, len(steps)), steps
 
-    def _candidates(self, obs: dict[str, np.ndarray], base_action: np.ndarray) -> list:
+    def propose(self, obs: dict[str, np.ndarray], base_action: np.ndarray) -> list[np.ndarray]:
+        """``candidates`` actions to try besides ``base_action`` (see the module
+        docstring: half local to it, half global), drawn from the policy's generator."""
         points = np.asarray(obs["object_points"], dtype=np.float64)
         n_local = self.candidates // 2
         base_point = points[int(base_action[0])]
