@@ -40,12 +40,6 @@ from sadem.policies.scripted import ScriptedPolicy
 from sadem.training.run import RunConfig, env_factory
 
 
-def floors(n: int) -> np.ndarray:
-    """The ``n`` quantile midpoints of the training randomization's floor friction."""
-    low, high = Randomization().floor_friction
-    return low + (high - low) * (np.arange(n) + 0.5) / n
-
-
 def rollout(env, snapshot, action: np.ndarray, floor_friction: float) -> bool:
     """Whether ``action`` and the scripted strategies after it reach the target on a
     floor of ``floor_friction``."""
@@ -124,7 +118,7 @@ def main() -> None:
     env = env_factory(RunConfig(objects=args.objects, layout="fixed"), get_preset("cpu"))()
     base = env.unwrapped
     proposer = LookaheadPolicy(base, candidates=args.candidates, seed=args.seed)
-    mus = floors(args.frictions)
+    mus = Randomization().floor_quantiles(args.frictions)
     try:
         seeds = range(args.seed, args.seed + args.scenes)
         rows = [scene_row(base, s, proposer, mus) for s in tqdm(seeds, desc="scenes")]

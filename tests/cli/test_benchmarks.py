@@ -235,7 +235,6 @@ def test_soft_candidates_replays_the_scripted_episode_and_describes_in_the_objec
 
 def test_friction_blind_chooses_on_one_half_of_the_floors_and_scores_on_the_other():
     bench = load_script("friction_blind")
-    np.testing.assert_allclose(bench.floors(4), [0.78125, 0.84375, 0.90625, 0.96875])
     scripted_wins_ties = np.array([[1, 0, 0, 1], [0, 1, 1, 0]], bool)
     assert bench.cross_fit(scripted_wins_ties) == 0.5  # each half picks the scripted action
     better = np.array([[1, 0, 0, 0], [1, 1, 1, 1]], bool)

@@ -50,3 +50,11 @@ def test_the_same_seed_draws_the_same_episode():
     sampler = EpisodeSampler("mixed", "random")
     a, b = stage(sampler, 7), stage(sampler, 7)
     assert (a.stiffness, a.k_s, a.scale, a.panels) == (b.stiffness, b.k_s, b.scale, b.panels)
+
+
+def test_floor_quantiles_stand_for_the_friction_draw():
+    r = Randomization(floor_friction=(0.75, 1.0))
+    np.testing.assert_allclose(r.floor_quantiles(4), [0.78125, 0.84375, 0.90625, 0.96875])
+    assert r.floor_quantiles(1).tolist() == [0.875]
+    with pytest.raises(ValueError, match="n counts floors and must be >= 1, got 0"):
+        r.floor_quantiles(0)

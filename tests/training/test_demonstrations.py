@@ -384,3 +384,11 @@ def test_only_the_searching_demonstrators_ask_for_robust_successes():
     with pytest.raises(ValueError, match="must be >= 1, got 0"):
         DemonstrationConfig(policy="lookahead", robust=0)
     assert DemonstrationConfig(policy="lookahead", robust=3).robust == 3
+
+
+def test_only_the_searching_demonstrators_search_blind_to_the_friction():
+    with pytest.raises(ValueError, match="floors applies to the lookahead and corrections"):
+        DemonstrationConfig(floors=4)
+    with pytest.raises(ValueError, match="excludes robust > 1, got floors=4, robust=3"):
+        DemonstrationConfig(policy="lookahead", floors=4, robust=3)
+    assert DemonstrationConfig(policy="corrections", student="s.zip", floors=4).floors == 4

@@ -74,6 +74,15 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "exact rollout only)",
     )
     build.add_argument(
+        "--floors",
+        type=non_negative_int,
+        default=0,
+        metavar="K",
+        help="lookahead, corrections: roll every action out on K floors standing for the "
+        "friction's draw, blind to the episode's own (hidden from the observation), and "
+        "ask all K to succeed (default 0: the episode's floor)",
+    )
+    build.add_argument(
         "--keep-search",
         action="store_true",
         help="lookahead: also keep the first step of every rollout of its search (the "
@@ -117,6 +126,7 @@ def _build(args: argparse.Namespace) -> int:
         keep_search=args.keep_search,
         exhaustive=args.exhaustive,
         robust=args.robust,
+        floors=args.floors,
         adhesive=args.adhesive,
         observe_stiffness=args.observe_stiffness,
         student=None if args.student is None else str(args.student),

@@ -37,6 +37,14 @@ class Randomization:
     size_scales: tuple[float, ...] = (0.95, 1.0, 1.05)
     stiffness: StiffnessRange = StiffnessRange()
 
+    def floor_quantiles(self, n: int) -> np.ndarray:
+        """The ``n`` quantile midpoints of the floor friction's range: ``n`` floors that
+        stand for its draw (e.g. to ask what an action does on a floor not observed)."""
+        if n < 1:
+            raise ValueError(f"n counts floors and must be >= 1, got {n}")
+        low, high = self.floor_friction
+        return low + (high - low) * (np.arange(n) + 0.5) / n
+
 
 @dataclass(frozen=True)
 class Episode:

@@ -359,6 +359,12 @@ class ManipulateEnv(BinEnv):
         self._obs_normals = snapshot.obs_normals.copy()
         self.np_random.bit_generator.state = snapshot.rng_state
 
+    @property
+    def floor_friction(self) -> float:
+        """This episode's floor friction (drawn at reset, hidden from the observation)."""
+        self._require_reset("floor_friction")
+        return self._scene.physics[1]
+
     def set_floor_friction(self, floor_friction: float) -> None:
         """Change this episode's floor friction (hidden from the observation) from the
         next step on, e.g. to ask what an action does from a snapshot on another floor;

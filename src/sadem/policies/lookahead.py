@@ -31,6 +31,15 @@ simulator about a third of the scenes change outcome under half-degree turns
 (``benchmarks/outcome_chaos.py``), so one bit-exact rollout's success is often luck that
 no policy, and no student of these labels, can reproduce.
 
+With ``floors`` K > 0 the search does not read the episode's floor friction, which the
+observation does not show: every action is rolled out on K floors standing for the
+friction's draw (:meth:`~sadem.envs.episode.Randomization.floor_quantiles`) instead of
+its own, scored by how many of them it succeeds on (then by the mean end distance), and
+the first-success rule asks all K to; the chosen action is then rolled out on the
+episode's floor for the result. A label so chosen is a function of what the observation
+shows: the searched first action alone gains 0.09 over the scripted one on the single
+set where one that knows the friction gains 0.26 (``benchmarks/friction_blind.py``).
+
 Candidates are half local (the base action's direction turned by up to
 ``local_angle`` at one of the 8 object points nearest the base action's point) and
 half global (a uniformly drawn point and a uniformly drawn direction), all from a
@@ -100,6 +109,8 @@ class LookaheadPolicy:
             that succeeds.
         robust: rollouts per action (1: the exact one only).
         robust_angle: the largest turn (rad) of a push in the extra rollouts.
+        floors: floors each action is rolled out on, blind to the episode's own
+            friction (0: the episode's floor only); excludes ``robust``.
     """
 
     def __init__(
@@ -114,6 +125,7 @@ class LookaheadPolicy:
         exhaustive: bool = False,
         robust: int = 1,
         robust_angle: float = np.deg2rad(0.5),
+        floors: int = 0,
     ) -> None:
         if not isinstance(env, ManipulateEnv):
             raise TypeError(
@@ -126,6 +138,10 @@ class LookaheadPolicy:
             )
         if robust < 1:
             raise ValueError(f"robust counts rollouts per action and must be >= 1, got {robust}")
+        if floors < 0 or (floors and robust > 1):
+            raise ValueError(
+                f"floors must be >= 0 and excludes robust > 1, got floors={floors}, robust={robust}"
+            )
         self.env = env
         self.base = base if base is not None else ScriptedPolicy()
         self.candidates = candidates
@@ -135,6 +151,8 @@ class LookaheadPolicy:
         self.robust = robust
         self.robust_angle = robust_angle
         self._turns = np.random.default_rng([seed, 1])
+        self.floors = floors
+        self._floor_grid = env.sampler.randomization.floor_quantiles(floors) if floors else ()
         self._solved_episode: int | None = None
         self.rollouts = 0
         """Rollouts run so far (a measure of the search's cost)."""
@@ -160,22 +178,36 @@ class LookaheadPolicy:
         snapshot = self.env.snapshot()
         base_action = np.asarray(self.base.act(obs), dtype=np.float32)
         tried = [base_action, *(np.asarray(a, np.float32) for a in also)]
-        best: SearchResult | None = None
-        best_key: tuple | None = None
+        needed = self.floors or self.robust
+        best_action, best, best_key = base_action, None, None
         for action in [*tried, *self.propose(obs, base_action)]:
-            outcome, rollout = self._rollout(snapshot, obs, action)
-            wins = int(outcome.success) + sum(
-                self._rollout(snapshot, obs, action, turned=True)[0].success
-                for _ in range(self.robust - 1)
-            )
-            key = (wins, outcome.rank())
+            wins, key, result = self._score(snapshot, obs, action)
             if best_key is None or key > best_key:
-                best, best_key = SearchResult(action, outcome, rollout), key
-            if wins == self.robust and not self.exhaustive:
+                best_action, best, best_key = action, result, key
+            if wins == needed and not self.exhaustive:
                 break
+        if best is None:  # scored blind to the friction: now on the episode's own floor
+            best = SearchResult(best_action, *self._rollout(snapshot, obs, best_action))
         self.env.restore(snapshot)
-        assert best is not None  # the base action is always tried
         return best
+
+    def _score(
+        self, snapshot: EnvSnapshot, obs: dict[str, np.ndarray], action: np.ndarray
+    ) -> tuple[int, tuple, SearchResult | None]:
+        """How many of ``action``'s rollouts succeed, its sort key (larger is better),
+        and its exact rollout's result (None when scored on the ``floors``)."""
+        if self.floors:
+            outcomes = [
+                self._rollout(snapshot, obs, action, floor=mu)[0] for mu in self._floor_grid
+            ]
+            wins = sum(o.success for o in outcomes)
+            return wins, (wins, -float(np.mean([o.distance for o in outcomes]))), None
+        outcome, rollout = self._rollout(snapshot, obs, action)
+        wins = int(outcome.success) + sum(
+            self._rollout(snapshot, obs, action, turned=True)[0].success
+            for _ in range(self.robust - 1)
+        )
+        return wins, (wins, outcome.rank()), SearchResult(action, outcome, rollout)
 
     def _rollout(
         self,
@@ -183,24 +215,34 @@ class LookaheadPolicy:
         obs: dict[str, np.ndarray],
         action: np.ndarray,
         turned: bool = False,
+        floor: float | None = None,
     ) -> tuple[RolloutOutcome, list[Transition]]:
         """``action`` from ``snapshot``, then the base policy to the episode's end; with
-        ``turned`` every push is turned by up to ``robust_angle`` and nothing is recorded."""
+        ``turned`` every push is turned by up to ``robust_angle``, with ``floor`` the
+        floor has that friction, and either way nothing is recorded."""
         self.rollouts += 1
         env = self.env
         env.restore(snapshot)
+        own_floor = env.floor_friction
+        if floor is not None:
+            env.set_floor_friction(floor)
         steps: list[Transition] = []
-        while True:
-            if turned:
-                direction = _turn(action[1:], self.robust_angle, self._turns)
-                action = np.r_[action[0], direction].astype(np.float32)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            steps.append((obs, action, float(reward), next_obs, bool(terminated), bool(truncated)))
-            if terminated or truncated:
-                break
-            obs = next_obs
-            action = np.asarray(self.base.act(obs), dtype=np.float32)
-        if self.record and not turned:
+        try:
+            while True:
+                if turned:
+                    direction = _turn(action[1:], self.robust_angle, self._turns)
+                    action = np.r_[action[0], direction].astype(np.float32)
+                next_obs, reward, terminated, truncated, info = env.step(action)
+                steps.append(
+                    (obs, action, float(reward), next_obs, bool(terminated), bool(truncated))
+                )
+                if terminated or truncated:
+                    break
+                obs = next_obs
+                action = np.asarray(self.base.act(obs), dtype=np.float32)
+        finally:
+            env.set_floor_friction(own_floor)
+        if self.record and not turned and floor is None:
             self.transitions.append(steps[0])
         distance = 1.0 if info["out_of_bounds"] else float(info["distance"])
         return RolloutOutcome(bool(info["is_success"]), distance, len(steps)), steps

@@ -100,6 +100,9 @@ class DemonstrationConfig:
     robust: int = 1
     """Lookahead and corrections: rollouts per action, all of which must succeed for the
     first-success rule (``LookaheadPolicy(robust=...)``; 1: the exact rollout only)."""
+    floors: int = 0
+    """Lookahead and corrections: floors each action is rolled out on, blind to the
+    episode's own friction (``LookaheadPolicy(floors=...)``; 0: the episode's floor)."""
     adhesive: bool = False
     """Recorded in the successive-adhesive env (no return between steps)."""
     observe_stiffness: bool = False
@@ -124,6 +127,15 @@ class DemonstrationConfig:
         if self.robust > 1 and self.policy not in ("lookahead", "corrections"):
             raise ValueError(
                 f"robust applies to the lookahead and corrections, not {self.policy!r}"
+            )
+        if self.floors < 0 or (self.floors and self.robust > 1):
+            raise ValueError(
+                f"floors must be >= 0 and excludes robust > 1, got floors={self.floors}, "
+                f"robust={self.robust}"
+            )
+        if self.floors and self.policy not in ("lookahead", "corrections"):
+            raise ValueError(
+                f"floors applies to the lookahead and corrections, not {self.policy!r}"
             )
         if self.keep_search and self.policy != "lookahead":
             raise ValueError(f"keep_search needs the lookahead demonstrator, not {self.policy!r}")
@@ -316,6 +328,7 @@ def _demonstrator(env: gym.Env, config: DemonstrationConfig, seed: int) -> Polic
             record=config.keep_search,
             exhaustive=config.exhaustive,
             robust=config.robust,
+            floors=config.floors,
         )
     return ScriptedPolicy()
 
@@ -420,6 +433,7 @@ def _corrected_episode(
         seed=seed,
         exhaustive=config.exhaustive,
         robust=config.robust,
+        floors=config.floors,
     )
     kept: list[Transition] = []
     segments, step, done = 0, 0, False
