@@ -1,6 +1,8 @@
 """The lookahead demonstrator: it leaves the env as it found it, never does worse than the
 scripted strategies on a scene, and does better on some."""
 
+import json
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -167,3 +169,13 @@ def test_a_rollout_on_another_floor_leaves_the_episode_its_own(env):
         assert same == exact and env.unwrapped.floor_friction == info["floor_friction"]
         changed.append(slippery != exact)
     assert any(changed)
+
+
+def test_eval_low_runs_the_blind_lookahead_and_refuses_floors_for_another_policy(capsys):
+    from sadem.cli import main
+
+    argv = ["eval", "low", "--objects", "single", "--episodes", "1", "--json", "--floors", "2"]
+    assert main([*argv, "--baseline", "lookahead", "--seed", str(SEEDS[0])]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 1
+    assert main([*argv, "--baseline", "scripted"]) != 0
+    assert "--floors applies to --baseline lookahead, got --floors 2" in capsys.readouterr().err

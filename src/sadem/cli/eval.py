@@ -64,6 +64,14 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="a per-point agent's greedy point scores: its first critic (the paper's), the "
         "min or the mean of its twin critics",
     )
+    low.add_argument(
+        "--floors",
+        type=non_negative_int,
+        default=0,
+        metavar="K",
+        help="--baseline lookahead: search blind to the episode's floor friction, rolling "
+        "every action out on K floors standing for its draw (default 0: the episode's own)",
+    )
     low.add_argument("--json", action="store_true", help="print one JSON object")
     low.add_argument("--env", default=None, help=argparse.SUPPRESS)
     low.set_defaults(func=_eval_low)
@@ -178,6 +186,8 @@ def _eval_low(args: argparse.Namespace) -> int:
             f"--baseline lookahead searches in the simulator's own scene; it takes --clouds "
             f"mesh, got --clouds {args.clouds}"
         )
+    if args.floors and args.baseline != "lookahead":
+        raise ValueError(f"--floors applies to --baseline lookahead, got --floors {args.floors}")
     if args.baseline is not None and args.selection != "q1":
         raise ValueError(f"--selection applies to a trained agent, not --baseline {args.baseline}")
     if args.baseline is not None:
@@ -220,7 +230,7 @@ def _eval_low(args: argparse.Namespace) -> int:
     if policy is None:
         from sadem.policies.lookahead import LookaheadPolicy
 
-        policy = LookaheadPolicy(env.unwrapped, seed=args.seed)
+        policy = LookaheadPolicy(env.unwrapped, seed=args.seed, floors=args.floors)
     twin = None
     try:
         if args.clouds != "mesh":
