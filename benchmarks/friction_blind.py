@@ -40,19 +40,6 @@ from sadem.policies.scripted import ScriptedPolicy
 from sadem.training.run import RunConfig, env_factory
 
 
-def rollout(env, snapshot, action: np.ndarray, floor_friction: float) -> bool:
-    """Whether ``action`` and the scripted strategies after it reach the target on a
-    floor of ``floor_friction``."""
-    env.restore(snapshot)
-    env.set_floor_friction(floor_friction)
-    policy = ScriptedPolicy()
-    while True:
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            return bool(info["is_success"])
-        action = policy.act(obs)
-
-
 def cross_fit(success: np.ndarray) -> float:
     """``success[action, floor]`` (action 0 the scripted one): the success, on the other
     half of the floors, of the action that succeeds most often on one half, both ways."""
@@ -69,7 +56,9 @@ def scene_row(env, seed: int, proposer: LookaheadPolicy, mus: np.ndarray) -> dic
     snapshot = env.snapshot()
     scripted = np.asarray(ScriptedPolicy().act(obs), np.float32)
     actions = [scripted, *proposer.propose(obs, scripted)]
-    success = np.array([[rollout(env, snapshot, a, mu) for mu in mus] for a in actions])
+    success = np.array(
+        [[proposer.rollout(snapshot, obs, a, floor=mu)[0].success for mu in mus] for a in actions]
+    )
     return {
         "seed": seed,
         "stiffness": info["stiffness"],

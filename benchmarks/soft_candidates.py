@@ -27,6 +27,7 @@ from tqdm import tqdm
 import sadem  # noqa: F401  (registers the envs)
 from sadem.agents.config import get_preset
 from sadem.evaluation.rollout import run_episode
+from sadem.policies.lookahead import LookaheadPolicy
 from sadem.policies.scripted import ScriptedPolicy, _pose_error, _tip_axis
 from sadem.training.run import RunConfig, env_factory
 
@@ -67,17 +68,6 @@ def quartiles(values: list[float]) -> list[float] | None:
     return np.percentile(values, [25, 50, 75]).round(3).tolist() if values else None
 
 
-def rollout(env, snapshot, action: np.ndarray) -> bool:
-    """Whether ``action`` and the scripted strategies after it reach the target."""
-    env.restore(snapshot)
-    policy = ScriptedPolicy()
-    while True:
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            return bool(info["is_success"])
-        action = policy.act(obs)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=400)
@@ -88,6 +78,7 @@ def main() -> None:
     args = parser.parse_args()
     env = env_factory(RunConfig(objects="single", layout="fixed"), get_preset("cpu"))()
     base = env.unwrapped
+    searcher = LookaheadPolicy(base)  # its rollouts: an action, then the scripted strategies
     rng = np.random.default_rng(args.seed)
     rows, scenes = [], 0
     try:
@@ -105,7 +96,8 @@ def main() -> None:
                 direction = rng.normal(size=3)
                 action = np.r_[rng.integers(n), direction / np.linalg.norm(direction)]
                 action = action.astype(np.float32)
-                rows.append({"scene": seed, "success": rollout(base, snapshot, action)})
+                success = searcher.rollout(snapshot, obs, action)[0].success
+                rows.append({"scene": seed, "success": success})
                 rows[-1].update(describe(obs, action))
     finally:
         env.close()

@@ -207,20 +207,16 @@ def test_friction_bins_count_each_episode_once_per_stiffness():
         bench.binned([{"success": True, "stiffness": "soft"}], np.linspace(0.75, 1.0, 3))
 
 
-def test_soft_candidates_replays_the_scripted_episode_and_describes_in_the_object_frame():
+def test_soft_candidates_describe_the_first_action_in_the_object_frame():
     from sadem.agents.config import get_preset
-    from sadem.evaluation.rollout import run_episode
     from sadem.policies.scripted import ScriptedPolicy
     from sadem.training.run import env_factory
 
     bench = load_script("soft_candidates")
     env = env_factory(RunConfig(layout="fixed"), get_preset("cpu"))()
     try:
-        played = run_episode(env, ScriptedPolicy(), 1_000_000).info["is_success"]
         obs, _ = env.reset(seed=1_000_000)
-        snapshot = env.unwrapped.snapshot()
         first = ScriptedPolicy().act(obs)
-        assert bench.rollout(env.unwrapped, snapshot, first) == played
         row = bench.describe(obs, first)
     finally:
         env.close()
@@ -273,17 +269,23 @@ def test_friction_blind_chooses_on_one_half_of_the_floors_and_scores_on_the_othe
 def test_friction_blind_replays_the_scripted_episode_on_its_own_floor():
     from sadem.agents.config import get_preset
     from sadem.evaluation.rollout import run_episode
+    from sadem.policies.lookahead import LookaheadPolicy
     from sadem.policies.scripted import ScriptedPolicy
     from sadem.training.run import env_factory
 
     bench = load_script("friction_blind")
     env = env_factory(RunConfig(layout="fixed"), get_preset("cpu"))()
     try:
-        played = run_episode(env, ScriptedPolicy(), 1_000_003).info
-        obs, info = env.unwrapped.reset(seed=1_000_003)
-        snapshot = env.unwrapped.snapshot()
-        first = ScriptedPolicy().act(obs)
-        mu = info["floor_friction"]
-        assert bench.rollout(env.unwrapped, snapshot, first, mu) == played["is_success"]
+        for seed in (1_000_003, 1_000_005):
+            played = run_episode(env, ScriptedPolicy(), seed).info
+            own = np.full(2, played["floor_friction"])
+            proposer = LookaheadPolicy(env.unwrapped, candidates=1)
+            row = bench.scene_row(env.unwrapped, seed, proposer, own)
+            assert row["scripted"] == float(played["is_success"])
+            assert row["knowing"] >= row["scripted"] and 0.0 <= row["blind"] <= 1.0
+            assert (row["stiffness"], row["action_type"]) == (
+                played["stiffness"],
+                played["action_type"],
+            )
     finally:
         env.close()

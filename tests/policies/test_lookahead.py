@@ -133,8 +133,8 @@ def test_a_turned_rollout_is_the_exact_one_at_a_zero_angle(env):
     policy = LookaheadPolicy(env.unwrapped, robust=2, robust_angle=0.0)
     snapshot = env.unwrapped.snapshot()
     action = ScriptedPolicy().act(obs)
-    exact, _ = policy._rollout(snapshot, obs, action)
-    assert policy._rollout(snapshot, obs, action, turned=True)[0].success == exact.success
+    exact, _ = policy.rollout(snapshot, obs, action)
+    assert policy.rollout(snapshot, obs, action, turned=True)[0].success == exact.success
 
 
 def test_a_search_blind_to_the_friction_scores_on_its_floors_and_reports_the_own_one(env):
@@ -148,7 +148,7 @@ def test_a_search_blind_to_the_friction_scores_on_its_floors_and_reports_the_own
         assert env.unwrapped.floor_friction == info["floor_friction"]
         # K rollouts per action scored, then the chosen one once on the episode's floor.
         assert (blind.rollouts - 1) % K == 0 and blind.rollouts > K
-        exact, _ = blind._rollout(env.unwrapped.snapshot(), obs, result.action)
+        exact, _ = blind.rollout(env.unwrapped.snapshot(), obs, result.action)
         assert exact == result.outcome and len(result.rollout) == exact.steps
         if blind.rollouts == K + 1:  # the scripted action succeeded on every floor
             np.testing.assert_array_equal(result.action, ScriptedPolicy().act(obs))
@@ -163,9 +163,9 @@ def test_a_rollout_on_another_floor_leaves_the_episode_its_own(env):
         policy = LookaheadPolicy(env.unwrapped)
         snapshot = env.unwrapped.snapshot()
         action = ScriptedPolicy().act(obs)
-        exact, _ = policy._rollout(snapshot, obs, action)
-        same, _ = policy._rollout(snapshot, obs, action, floor=info["floor_friction"])
-        slippery, _ = policy._rollout(snapshot, obs, action, floor=0.2)
+        exact, _ = policy.rollout(snapshot, obs, action)
+        same, _ = policy.rollout(snapshot, obs, action, floor=info["floor_friction"])
+        slippery, _ = policy.rollout(snapshot, obs, action, floor=0.2)
         assert same == exact and env.unwrapped.floor_friction == info["floor_friction"]
         changed.append(slippery != exact)
     assert any(changed)

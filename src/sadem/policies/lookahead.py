@@ -187,7 +187,7 @@ class LookaheadPolicy:
             if wins == needed and not self.exhaustive:
                 break
         if best is None:  # scored blind to the friction: now on the episode's own floor
-            best = SearchResult(best_action, *self._rollout(snapshot, obs, best_action))
+            best = SearchResult(best_action, *self.rollout(snapshot, obs, best_action))
         self.env.restore(snapshot)
         return best
 
@@ -197,19 +197,17 @@ class LookaheadPolicy:
         """How many of ``action``'s rollouts succeed, its sort key (larger is better),
         and its exact rollout's result (None when scored on the ``floors``)."""
         if self.floors:
-            outcomes = [
-                self._rollout(snapshot, obs, action, floor=mu)[0] for mu in self._floor_grid
-            ]
+            outcomes = [self.rollout(snapshot, obs, action, floor=mu)[0] for mu in self._floor_grid]
             wins = sum(o.success for o in outcomes)
             return wins, (wins, -float(np.mean([o.distance for o in outcomes]))), None
-        outcome, rollout = self._rollout(snapshot, obs, action)
+        outcome, rollout = self.rollout(snapshot, obs, action)
         wins = int(outcome.success) + sum(
-            self._rollout(snapshot, obs, action, turned=True)[0].success
+            self.rollout(snapshot, obs, action, turned=True)[0].success
             for _ in range(self.robust - 1)
         )
         return wins, (wins, outcome.rank()), SearchResult(action, outcome, rollout)
 
-    def _rollout(
+    def rollout(
         self,
         snapshot: EnvSnapshot,
         obs: dict[str, np.ndarray],
