@@ -376,9 +376,7 @@ class ManipulateEnv(BinEnv):
         self._require_reset("set_floor_friction")
         if not np.isfinite(floor_friction) or floor_friction <= 0:
             raise ValueError(f"floor_friction must be finite and > 0, got {floor_friction!r}")
-        # Not Scene.set_physics: its mj_setConst leaves the data at qpos0. Friction
-        # enters no derived constant, so writing it is enough.
-        self._scene.model.geom_friction[self._scene.floor_geom, 0] = float(floor_friction)
+        self._scene.set_floor_friction(float(floor_friction))
 
     # -- rendering -------------------------------------------------------------------
 

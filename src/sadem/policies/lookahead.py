@@ -181,10 +181,10 @@ class LookaheadPolicy:
         needed = self.floors or self.robust
         best_action, best, best_key = base_action, None, None
         for action in [*tried, *self.propose(obs, base_action)]:
-            wins, key, result = self._score(snapshot, obs, action)
+            key, result = self._score(snapshot, obs, action)
             if best_key is None or key > best_key:
                 best_action, best, best_key = action, result, key
-            if wins == needed and not self.exhaustive:
+            if key[0] == needed and not self.exhaustive:
                 break
         if best is None:  # scored blind to the friction: now on the episode's own floor
             best = SearchResult(best_action, *self.rollout(snapshot, obs, best_action))
@@ -193,19 +193,19 @@ class LookaheadPolicy:
 
     def _score(
         self, snapshot: EnvSnapshot, obs: dict[str, np.ndarray], action: np.ndarray
-    ) -> tuple[int, tuple, SearchResult | None]:
-        """How many of ``action``'s rollouts succeed, its sort key (larger is better),
-        and its exact rollout's result (None when scored on the ``floors``)."""
+    ) -> tuple[tuple, SearchResult | None]:
+        """``action``'s sort key (larger is better; first, how many of its rollouts
+        succeed) and its exact rollout's result (None when scored on the ``floors``)."""
         if self.floors:
             outcomes = [self.rollout(snapshot, obs, action, floor=mu)[0] for mu in self._floor_grid]
             wins = sum(o.success for o in outcomes)
-            return wins, (wins, -float(np.mean([o.distance for o in outcomes]))), None
+            return (wins, -float(np.mean([o.distance for o in outcomes]))), None
         outcome, rollout = self.rollout(snapshot, obs, action)
         wins = int(outcome.success) + sum(
             self.rollout(snapshot, obs, action, turned=True)[0].success
             for _ in range(self.robust - 1)
         )
-        return wins, (wins, outcome.rank()), SearchResult(action, outcome, rollout)
+        return (wins, outcome.rank()), SearchResult(action, outcome, rollout)
 
     def rollout(
         self,

@@ -341,7 +341,7 @@ class FlexScene(Scene):
         ratio = mass / self.nominal_mass
         m.body_mass[self.node_bodies] = self.nominal_node_mass * ratio
         m.body_inertia[self.node_bodies] = self.nominal_node_inertia * ratio
-        m.geom_friction[self.floor_geom, 0] = floor_friction
+        self.set_floor_friction(floor_friction)
         mujoco.mj_setConst(m, self.data)
 
     def set_young(self, young: float) -> None:

@@ -487,8 +487,14 @@ class Scene:
         ratio = mass / self.nominal_mass
         m.body_mass[self.object_body] = mass
         m.body_inertia[self.object_body] = self.nominal_inertia * ratio
-        m.geom_friction[self.floor_geom, 0] = floor_friction
+        self.set_floor_friction(floor_friction)
         mujoco.mj_setConst(m, self.data)
+
+    def set_floor_friction(self, floor_friction: float) -> None:
+        """The floor-object friction alone. Friction enters no derived constant, so unlike
+        :meth:`set_physics` (whose ``mj_setConst`` leaves the data at ``qpos0``) this
+        keeps the state and may be called mid-episode."""
+        self.model.geom_friction[self.floor_geom, 0] = floor_friction
 
     def set_compliance(self, k_s: float) -> None:
         """Make the object's finger and panel contacts springs of ``k_s`` N/m each, or
