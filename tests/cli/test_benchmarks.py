@@ -289,3 +289,67 @@ def test_friction_blind_replays_the_scripted_episode_on_its_own_floor():
             )
     finally:
         env.close()
+
+
+def test_candidate_values_plays_the_scripted_action_unless_a_value_beats_it_by_the_margin():
+    bench = load_script("candidate_values")
+    values = np.array([[0.5, 0.5, 0.2], [0.1, 0.4, 0.3]])
+    share = np.array([[1.0, 0.0, 0.0], [0.0, 0.5, 1.0]])
+    assert bench.play_by_values(values, share, 0.0) == (0.75, 0.5)  # a tie keeps the scripted
+    assert bench.play_by_values(values, share, 0.35) == (0.5, 0.0)
+
+
+def test_candidate_values_builds_resumes_and_fits(tmp_path):
+    script = str(BENCHMARKS / "candidate_values.py")
+    out = tmp_path / "values.npz"
+    small = ["--seed", "1000003", "--candidates", "1", "--floors", "2", "--steps", "1"]
+    for scenes in ("1", "2"):
+        subprocess.run(
+            [sys.executable, script, "build", "--out", str(out), "--scenes", scenes, *small],
+            check=True,
+            capture_output=True,
+        )
+    data = np.load(out)
+    assert int(data["scenes"]) == 2 and int(data["floors"]) == 2
+    assert data["seed"].tolist() == [1000003, 1000004]  # one state a scene, none played twice
+    assert data["actions"].shape == (2, 2, 4) and set(data["wins"].ravel()) <= {0, 1, 2}
+    assert data["obs/object_points"].shape == (2, 128, 3) and data["obs/softness"].shape == (2, 1)
+    refused = subprocess.run(
+        [
+            sys.executable,
+            script,
+            "build",
+            "--out",
+            str(out),
+            "--scenes",
+            "3",
+            *small[:-4],
+            "--floors",
+            "4",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert refused.returncode != 0 and "other floors" in refused.stderr
+    fitted = subprocess.run(
+        [
+            sys.executable,
+            script,
+            "fit",
+            str(out),
+            "--updates",
+            "2",
+            "--batch",
+            "1",
+            "--val-share",
+            "0.5",
+            "--json",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    summary = json.loads(fitted.stdout)
+    assert summary["states"] == {"train": 1, "held_out": 1}
+    assert [row["updates"] for row in summary["history"]] == [0, 2]
+    assert 0.0 <= summary["history"][-1]["chosen_0.0"] <= 1.0
