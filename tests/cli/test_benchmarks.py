@@ -353,3 +353,31 @@ def test_candidate_values_builds_resumes_and_fits(tmp_path):
     assert summary["states"] == {"train": 1, "held_out": 1}
     assert [row["updates"] for row in summary["history"]] == [0, 2]
     assert 0.0 <= summary["history"][-1]["chosen_0.0"] <= 1.0
+
+
+def test_twin_search_restores_the_episode_and_without_errors_is_the_blind_search():
+    from sadem.agents.config import get_preset
+    from sadem.policies.lookahead import LookaheadPolicy
+    from sadem.training.run import env_factory
+
+    bench = load_script("twin_search")
+    env = env_factory(RunConfig(layout="fixed"), get_preset("cpu"))()
+    base = env.unwrapped
+    try:
+        obs, info = env.reset(seed=1_000_003)
+        before = base.snapshot()
+        exact = bench.TwinSearch(base, seed=5, floors=2).act(obs)
+        blind = LookaheadPolicy(base, seed=5, floors=2).search(obs).action
+        np.testing.assert_array_equal(exact, blind)
+        twin = bench.TwinSearch(base, (0.002, 0.05), nominal_mass=True, seed=5, floors=2)
+        twin.act(obs)
+        after = base.snapshot()
+        np.testing.assert_array_equal(after.physics, before.physics)
+        assert (base.mass, base.floor_friction) == (info["mass"], info["floor_friction"])
+        with pytest.raises(ValueError, match="floors must be >= 1"):
+            bench.TwinSearch(base, floors=0)
+    finally:
+        env.close()
+    a = [{"success": s} for s in (True, True, False, True)]
+    b = [{"success": s} for s in (False, True, False, False)]
+    assert bench.paired(a, b) == (0.5, pytest.approx(np.std([1, 0, 0, 1], ddof=1) / 2))

@@ -2,6 +2,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from scipy.spatial.transform import Rotation
 
 import sadem  # noqa: F401  (registers the envs)
 from sadem.envs.manipulate import ManipulateEnv
@@ -269,6 +270,59 @@ def test_a_snapshot_replays_on_another_floor_and_its_own_floor_replays_exactly()
             env.set_floor_friction(bad)
     _, redrawn = env.reset(seed=3)
     assert redrawn["floor_friction"] == info["floor_friction"]
+    env.close()
+
+
+def test_a_snapshot_replays_with_another_mass_and_its_own_mass_replays_exactly():
+    env = small_env(stiffness="rigid", action_type="poke")
+    obs, info = env.reset(seed=3)
+    assert env.mass == info["mass"] and 0.8 <= env.mass / env.nominal_mass <= 1.2
+    snapshot = env.snapshot()
+    first = env.step(poke_action(obs))
+
+    env.restore(snapshot)
+    env.set_mass(info["mass"])  # the same mass: the same step
+    again = env.step(poke_action(obs))
+    np.testing.assert_array_equal(first[0]["object_points"], again[0]["object_points"])
+
+    env.restore(snapshot)
+    env.set_mass(5.0 * info["mass"])
+    assert env.snapshot().steps == snapshot.steps  # the state is kept
+    heavy = env.step(poke_action(obs))
+    assert heavy[4]["mass"] == pytest.approx(5.0 * info["mass"])
+    assert heavy[4]["floor_friction"] == info["floor_friction"]
+    assert not np.array_equal(heavy[0]["object_points"], first[0]["object_points"])
+    for bad in (0.0, -1.0, float("inf")):
+        with pytest.raises(ValueError, match="mass must be finite and > 0"):
+            env.set_mass(bad)
+    _, redrawn = env.reset(seed=3)
+    assert redrawn["mass"] == info["mass"]
+    env.close()
+
+
+def test_shift_object_moves_the_object_and_keeps_the_observation():
+    env = small_env(stiffness="rigid", action_type="poke")
+    obs, _ = env.reset(seed=3)
+    snapshot = env.snapshot()
+    first = env.step(poke_action(obs))
+    env.restore(snapshot)
+    env.shift_object(np.zeros(2), 0.0)  # no error: the state as it was
+    np.testing.assert_array_equal(env.snapshot().physics, snapshot.physics)
+    pos, quat = env._scene.object_pose()
+    env.shift_object(np.array([0.01, -0.02]), np.pi / 2)
+    moved, turned = env._scene.object_pose()
+    np.testing.assert_allclose(moved, pos + [0.01, -0.02, 0.0], atol=1e-12)
+    yaw = (
+        Rotation.from_quat(turned, scalar_first=True)
+        * Rotation.from_quat(quat, scalar_first=True).inv()
+    )
+    np.testing.assert_allclose(yaw.as_rotvec(), [0.0, 0.0, np.pi / 2], atol=1e-9)
+    np.testing.assert_array_equal(env.snapshot().obs_points, snapshot.obs_points)
+    shifted = env.step(poke_action(obs))  # pushes where the observation said
+    assert not np.array_equal(shifted[0]["object_points"], first[0]["object_points"])
+    for offset, angle in (([0.0, 0.0, 0.0], 0.0), ([np.nan, 0.0], 0.0), ([0.0, 0.0], np.inf)):
+        with pytest.raises(ValueError, match="shift_object takes a horizontal offset"):
+            env.shift_object(np.array(offset), angle)
     env.close()
 
 

@@ -9,6 +9,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 from gymnasium import spaces
+from scipy.spatial.transform import Rotation
 
 from sadem.core.types import ACTION_TYPES, check_choice, draw
 from sadem.envs.base import WORLD_BOUND, BinEnv, check_action
@@ -377,6 +378,62 @@ class ManipulateEnv(BinEnv):
         if not np.isfinite(floor_friction) or floor_friction <= 0:
             raise ValueError(f"floor_friction must be finite and > 0, got {floor_friction!r}")
         self._scene.set_floor_friction(float(floor_friction))
+
+    @property
+    def mass(self) -> float:
+        """This episode's object mass (kg; drawn at reset, hidden from the observation)."""
+        self._require_reset("mass")
+        return self._scene.physics[0]
+
+    @property
+    def nominal_mass(self) -> float:
+        """The mass (kg) of this episode's object at its material's density, before the
+        randomization's ``mass_scale``: what a model of the object without a scale
+        would assume."""
+        self._require_reset("nominal_mass")
+        return self._scene.nominal_mass
+
+    def set_mass(self, mass: float) -> None:
+        """Change the object's mass (inertia scaled along) from the next step on, keeping
+        the state, as :meth:`set_floor_friction` does the floor's friction; :meth:`restore`
+        keeps it and the next reset draws it again.
+
+        Raises:
+            ValueError: ``mass`` is not a finite positive number.
+        """
+        self._require_reset("set_mass")
+        if not np.isfinite(mass) or mass <= 0:
+            raise ValueError(f"mass must be finite and > 0, got {mass!r}")
+        state = self.snapshot()
+        # set_physics ends with mj_setConst, which leaves the data at qpos0.
+        self._scene.set_physics(float(mass), self._scene.physics[1])
+        self.restore(state)
+
+    def shift_object(self, offset: np.ndarray, yaw: float) -> None:
+        """Move the object by ``offset`` (m, ``(2,)`` horizontal) and turn it by ``yaw``
+        (rad) about the vertical through its body origin, at rest, keeping the last
+        observation: the next step still pushes where that observation said. So a
+        rollout from here asks what an action does to an object whose pose was estimated
+        with that error, as a robot's simulated twin would. A zero offset and yaw leave
+        the state as it is.
+
+        Raises:
+            ValueError: ``offset`` is not two finite numbers or ``yaw`` is not finite.
+        """
+        self._require_reset("shift_object")
+        offset = np.asarray(offset, dtype=np.float64)
+        if offset.shape != (2,) or not np.all(np.isfinite(offset)) or not np.isfinite(yaw):
+            raise ValueError(
+                f"shift_object takes a horizontal offset (2 finite numbers) and a finite "
+                f"yaw, got {np.asarray(offset).tolist()} and {yaw!r}"
+            )
+        if not offset.any() and yaw == 0.0:
+            return
+        pos, quat = self._scene.object_pose()
+        turn = Rotation.from_rotvec([0.0, 0.0, float(yaw)])
+        rot = turn * Rotation.from_quat(quat, scalar_first=True)
+        self._scene.set_object_pose(np.r_[pos[:2] + offset, pos[2]], rot.as_quat(scalar_first=True))
+        mujoco.mj_forward(self._scene.model, self._scene.data)
 
     # -- rendering -------------------------------------------------------------------
 
