@@ -1,15 +1,15 @@
 """How much of the blind lookahead's lead survives searching only what a robot could know?
 
     python benchmarks/twin_search.py [--objects single] [--episodes 200] [--seed 2000000]
-        [--floors 4] [--pose-error-mm 0.25] [--pose-error-deg 0.6] [--nominal-mass]
-        [--json]
+        [--floors 4] [--candidates 16] [--pose-error-mm 0.25] [--pose-error-deg 0.6]
+        [--nominal-mass] [--json]
 
 ``sadem eval low --baseline lookahead --floors K`` searches blind to the floor friction,
 but from the episode's exact state, with the drawn mass, and it stops searching once the
 chosen action's rollout on the *true* floor succeeds (the rest of the episode then
 replays that rollout). A simulated twin on a robot knows less. :class:`TwinSearch` is
-that lookahead (the same 16 candidates at each of the first 3 steps, each scored by its
-successes on the K quantile floors) with what it would not know taken away:
+that lookahead (16 candidates by default at each of the first 3 steps, each scored by
+its successes on the K quantile floors) with what it would not know taken away:
 
 * it never stops on a true-floor success: it searches at each of the first 3 steps;
 * each search starts from an estimate of the object's pose: the true pose moved by a
@@ -52,6 +52,7 @@ class TwinSearch(LookaheadPolicy):
         nominal_mass: search with the object's nominal mass instead of its drawn one.
         seed: the candidates' and the pose errors' generator.
         floors: quantile floors each action is rolled out on (> 0).
+        candidates: actions tried besides the scripted one at each searched step.
     """
 
     def __init__(
@@ -61,12 +62,13 @@ class TwinSearch(LookaheadPolicy):
         nominal_mass: bool = False,
         seed: int = 0,
         floors: int = 4,
+        candidates: int = 16,
     ) -> None:
         if floors < 1:
             raise ValueError(
                 f"a twin does not know the floor friction: floors must be >= 1, got {floors}"
             )
-        super().__init__(env, seed=seed, floors=floors)
+        super().__init__(env, candidates=candidates, seed=seed, floors=floors)
         self.pose_error = pose_error
         self.nominal_mass = nominal_mass
         self._errors = np.random.default_rng([seed, 2])
@@ -99,6 +101,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=2_000_000)
     parser.add_argument("--floors", type=int, default=4)
+    parser.add_argument("--candidates", type=int, default=16)
     parser.add_argument("--pose-error-mm", type=float, default=0.25)
     parser.add_argument("--pose-error-deg", type=float, default=0.6)
     parser.add_argument("--nominal-mass", action="store_true")
@@ -114,7 +117,9 @@ def main() -> None:
     twin, scripted = [], []
     try:
         for seed in tqdm(range(args.seed, args.seed + args.episodes), desc="scenes"):
-            policy = TwinSearch(env.unwrapped, error, args.nominal_mass, seed, args.floors)
+            policy = TwinSearch(
+                env.unwrapped, error, args.nominal_mass, seed, args.floors, args.candidates
+            )
             twin.append(run_episode(env, policy, seed).record())
             scripted.append(run_episode(env, ScriptedPolicy(), seed).record())
     finally:
