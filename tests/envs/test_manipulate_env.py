@@ -300,6 +300,17 @@ def test_a_snapshot_replays_with_another_mass_and_its_own_mass_replays_exactly()
     env.close()
 
 
+def test_set_mass_renormalizes_compliant_contacts_to_the_new_mass():
+    env = small_env(stiffness="soft", action_type="poke", soft_model="contact")
+    env.reset(seed=3)
+    springs = env._scene.model.pair_solref.copy()
+    env.set_mass(2.0 * env.mass)
+    assert not np.array_equal(env._scene.model.pair_solref, springs)
+    env.set_mass(env.mass / 2.0)
+    np.testing.assert_allclose(env._scene.model.pair_solref, springs, rtol=1e-12)
+    env.close()
+
+
 def test_shift_object_moves_the_object_and_keeps_the_observation():
     env = small_env(stiffness="rigid", action_type="poke")
     obs, _ = env.reset(seed=3)

@@ -407,6 +407,8 @@ class ManipulateEnv(BinEnv):
         state = self.snapshot()
         # set_physics ends with mj_setConst, which leaves the data at qpos0.
         self._scene.set_physics(float(mass), self._scene.physics[1])
+        # The contact springs (a no-op under the torque model) follow the new mass.
+        self._scene.set_compliance(self.k_s)
         self.restore(state)
 
     def shift_object(self, offset: np.ndarray, yaw: float) -> None:
