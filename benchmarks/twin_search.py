@@ -84,7 +84,8 @@ class TwinSearch(LookaheadPolicy):
         sigma_xy, sigma_yaw = self.pose_error
         env.shift_object(self._errors.normal(0.0, sigma_xy, 2), self._errors.normal(0.0, sigma_yaw))
         action = self.search(obs).action
-        env.set_mass(mass)
+        if self.nominal_mass:
+            env.set_mass(mass)
         env.restore(truth)
         return action
 
