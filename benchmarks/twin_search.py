@@ -2,7 +2,7 @@
 
     python benchmarks/twin_search.py [--objects single] [--episodes 200] [--seed 2000000]
         [--floors 4] [--candidates 16] [--pose-error-mm 0.25] [--pose-error-deg 0.6]
-        [--nominal-mass] [--json]
+        [--nominal-mass] [--spread] [--json]
 
 ``sadem eval low --baseline lookahead --floors K`` searches blind to the floor friction,
 but from the episode's exact state, with the drawn mass, and it stops searching once the
@@ -19,7 +19,11 @@ its successes on the K quantile floors) with what it would not know taken away:
   the observation says). The defaults are about ICP's error on the twin's fused clouds
   of the box: median 0.27 mm and 0.39 degrees, 90th percentile 0.52 mm and 1.24 degrees;
 * with ``--nominal-mass`` it searches with the object's nominal mass, not the episode's
-  draw (0.8-1.2 of it), which no observation shows.
+  draw (0.8-1.2 of it), which no observation shows;
+* with ``--spread`` the search allows for its own error: each of the K floors' rollouts
+  starts from the estimate moved once more by a draw of the same error (fixed for the
+  step's search, so every candidate meets the same K starts), so an action is scored by
+  how it does across the poses the object may be in, not at the one estimate.
 
 The chosen action is played in the episode itself. The scripted strategies play the
 same scenes; the script reports both, per stiffness and action type, and the paired
@@ -35,9 +39,9 @@ from tqdm import tqdm
 
 import sadem  # noqa: F401  (registers the envs)
 from sadem.agents.config import get_preset
-from sadem.envs.manipulate import ManipulateEnv
+from sadem.envs.manipulate import EnvSnapshot, ManipulateEnv
 from sadem.evaluation.rollout import run_episode, summarize
-from sadem.policies.lookahead import LookaheadPolicy
+from sadem.policies.lookahead import LookaheadPolicy, RolloutOutcome, Transition
 from sadem.policies.scripted import ScriptedPolicy
 from sadem.training.run import RunConfig, env_factory
 
@@ -53,6 +57,8 @@ class TwinSearch(LookaheadPolicy):
         seed: the candidates' and the pose errors' generator.
         floors: quantile floors each action is rolled out on (> 0).
         candidates: actions tried besides the scripted one at each searched step.
+        spread: start each floor's rollout from the estimate moved by another draw of
+            ``pose_error``.
     """
 
     def __init__(
@@ -63,6 +69,7 @@ class TwinSearch(LookaheadPolicy):
         seed: int = 0,
         floors: int = 4,
         candidates: int = 16,
+        spread: bool = False,
     ) -> None:
         if floors < 1:
             raise ValueError(
@@ -72,6 +79,9 @@ class TwinSearch(LookaheadPolicy):
         self.pose_error = pose_error
         self.nominal_mass = nominal_mass
         self._errors = np.random.default_rng([seed, 2])
+        self.spread = spread
+        self._spread = np.random.default_rng([seed, 3])
+        self._starts: dict[float, EnvSnapshot] = {}
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         env = self.env
@@ -83,11 +93,33 @@ class TwinSearch(LookaheadPolicy):
             env.set_mass(env.nominal_mass)
         sigma_xy, sigma_yaw = self.pose_error
         env.shift_object(self._errors.normal(0.0, sigma_xy, 2), self._errors.normal(0.0, sigma_yaw))
+        if self.spread:
+            estimate = env.snapshot()
+            for floor in self._floor_grid:
+                env.restore(estimate)
+                env.shift_object(
+                    self._spread.normal(0.0, sigma_xy, 2), self._spread.normal(0.0, sigma_yaw)
+                )
+                self._starts[floor] = env.snapshot()
+            env.restore(estimate)
         action = self.search(obs).action
+        self._starts.clear()
         if self.nominal_mass:
             env.set_mass(mass)
         env.restore(truth)
         return action
+
+    def rollout(
+        self,
+        snapshot: EnvSnapshot,
+        obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        turned: bool = False,
+        floor: float | None = None,
+    ) -> tuple[RolloutOutcome, list[Transition]]:
+        """The lookahead's rollout, from that floor's own start when ``spread``."""
+        start = self._starts.get(floor, snapshot) if floor is not None else snapshot
+        return super().rollout(start, obs, action, turned, floor)
 
 
 def paired(a: list[dict], b: list[dict]) -> tuple[float, float]:
@@ -106,6 +138,7 @@ def main() -> None:
     parser.add_argument("--pose-error-mm", type=float, default=0.25)
     parser.add_argument("--pose-error-deg", type=float, default=0.6)
     parser.add_argument("--nominal-mass", action="store_true")
+    parser.add_argument("--spread", action="store_true")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     if args.pose_error_mm < 0 or args.pose_error_deg < 0:
@@ -119,7 +152,13 @@ def main() -> None:
     try:
         for seed in tqdm(range(args.seed, args.seed + args.episodes), desc="scenes"):
             policy = TwinSearch(
-                env.unwrapped, error, args.nominal_mass, seed, args.floors, args.candidates
+                env.unwrapped,
+                error,
+                args.nominal_mass,
+                seed,
+                args.floors,
+                args.candidates,
+                args.spread,
             )
             twin.append(run_episode(env, policy, seed).record())
             scripted.append(run_episode(env, ScriptedPolicy(), seed).record())

@@ -381,3 +381,43 @@ def test_twin_search_restores_the_episode_and_without_errors_is_the_blind_search
     a = [{"success": s} for s in (True, True, False, True)]
     b = [{"success": s} for s in (False, True, False, False)]
     assert bench.paired(a, b) == (0.5, pytest.approx(np.std([1, 0, 0, 1], ddof=1) / 2))
+
+
+def test_twin_search_spread_starts_each_floor_from_its_own_draw(monkeypatch):
+    from sadem.agents.config import get_preset
+    from sadem.policies.lookahead import LookaheadPolicy
+    from sadem.training.run import env_factory
+
+    bench = load_script("twin_search")
+    env = env_factory(RunConfig(layout="fixed"), get_preset("cpu"))()
+    base = env.unwrapped
+    try:
+        obs, _ = env.reset(seed=1_000_003)
+        before = base.snapshot()
+        exact = bench.TwinSearch(base, seed=5, floors=2, spread=True).act(obs)
+        blind = LookaheadPolicy(base, seed=5, floors=2).search(obs).action
+        np.testing.assert_array_equal(exact, blind)
+
+        starts = []
+        rollout = LookaheadPolicy.rollout
+
+        def spy(self, snapshot, obs, action, turned=False, floor=None):
+            starts.append((floor, snapshot.physics.copy()))
+            return rollout(self, snapshot, obs, action, turned, floor)
+
+        monkeypatch.setattr(LookaheadPolicy, "rollout", spy)
+        twin = bench.TwinSearch(base, (0.002, 0.05), seed=5, floors=2, candidates=2, spread=True)
+        twin.act(obs)
+        by_floor = {}
+        for floor, physics in starts:
+            if floor is not None:
+                by_floor.setdefault(floor, []).append(physics)
+        assert len(by_floor) == 2
+        first, second = by_floor.values()
+        assert len(first) > 1 and all(np.array_equal(first[0], p) for p in first)
+        assert not np.array_equal(first[0], second[0])
+        assert not np.array_equal(first[0], before.physics)
+        assert twin._starts == {}
+        np.testing.assert_array_equal(base.snapshot().physics, before.physics)
+    finally:
+        env.close()
