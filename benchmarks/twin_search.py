@@ -2,7 +2,7 @@
 
     python benchmarks/twin_search.py [--objects single] [--episodes 200] [--seed 2000000]
         [--floors 4] [--candidates 16] [--pose-error-mm 0.25] [--pose-error-deg 0.6]
-        [--nominal-mass] [--spread] [--json]
+        [--nominal-mass] [--spread] [--search-steps 3] [--json]
 
 ``sadem eval low --baseline lookahead --floors K`` searches blind to the floor friction,
 but from the episode's exact state, with the drawn mass, and it stops searching once the
@@ -59,6 +59,7 @@ class TwinSearch(LookaheadPolicy):
         candidates: actions tried besides the scripted one at each searched step.
         spread: start each floor's rollout from the estimate moved by another draw of
             ``pose_error``.
+        search_steps: the steps of an episode at which to search.
     """
 
     def __init__(
@@ -70,12 +71,15 @@ class TwinSearch(LookaheadPolicy):
         floors: int = 4,
         candidates: int = 16,
         spread: bool = False,
+        search_steps: int = 3,
     ) -> None:
         if floors < 1:
             raise ValueError(
                 f"a twin does not know the floor friction: floors must be >= 1, got {floors}"
             )
-        super().__init__(env, candidates=candidates, seed=seed, floors=floors)
+        super().__init__(
+            env, candidates=candidates, search_steps=search_steps, seed=seed, floors=floors
+        )
         self.pose_error = pose_error
         self.nominal_mass = nominal_mass
         self._errors = np.random.default_rng([seed, 2])
@@ -139,6 +143,7 @@ def main() -> None:
     parser.add_argument("--pose-error-deg", type=float, default=0.6)
     parser.add_argument("--nominal-mass", action="store_true")
     parser.add_argument("--spread", action="store_true")
+    parser.add_argument("--search-steps", type=int, default=3)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     if args.pose_error_mm < 0 or args.pose_error_deg < 0:
@@ -159,6 +164,7 @@ def main() -> None:
                 args.floors,
                 args.candidates,
                 args.spread,
+                args.search_steps,
             )
             twin.append(run_episode(env, policy, seed).record())
             scripted.append(run_episode(env, ScriptedPolicy(), seed).record())
