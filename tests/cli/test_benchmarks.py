@@ -358,6 +358,7 @@ def test_candidate_values_builds_resumes_and_fits(tmp_path):
 def test_twin_search_restores_the_episode_and_without_errors_is_the_blind_search():
     from sadem.agents.config import get_preset
     from sadem.policies.lookahead import LookaheadPolicy
+    from sadem.policies.scripted import ScriptedPolicy
     from sadem.training.run import env_factory
 
     bench = load_script("twin_search")
@@ -374,6 +375,8 @@ def test_twin_search_restores_the_episode_and_without_errors_is_the_blind_search
         after = base.snapshot()
         np.testing.assert_array_equal(after.physics, before.physics)
         assert (base.mass, base.floor_friction) == (info["mass"], info["floor_friction"])
+        unsearched = bench.TwinSearch(base, seed=5, floors=2, search_steps=0).act(obs)
+        np.testing.assert_array_equal(unsearched, ScriptedPolicy().act(obs))
         with pytest.raises(ValueError, match="floors must be >= 1"):
             bench.TwinSearch(base, floors=0)
     finally:
