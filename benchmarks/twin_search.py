@@ -8,10 +8,11 @@
 but from the episode's exact state, with the drawn mass, and it stops searching once the
 chosen action's rollout on the *true* floor succeeds (the rest of the episode then
 replays that rollout). A simulated twin on a robot knows less. :class:`TwinSearch` is
-that lookahead (16 candidates by default at each of the first 3 steps, each scored by
+that lookahead (by default 16 candidates at each of the first 3 steps, each scored by
 its successes on the K quantile floors) with what it would not know taken away:
 
-* it never stops on a true-floor success: it searches at each of the first 3 steps;
+* it never stops on a true-floor success: it searches at each of the first 3 steps
+  (``--search-steps``);
 * each search starts from an estimate of the object's pose: the true pose moved by a
   horizontal offset drawn from N(0, ``pose_error_mm``) per axis and turned by a yaw drawn
   from N(0, ``pose_error_deg``), one draw per searched step
@@ -122,7 +123,7 @@ class TwinSearch(LookaheadPolicy):
         floor: float | None = None,
     ) -> tuple[RolloutOutcome, list[Transition]]:
         """The lookahead's rollout, from that floor's own start when ``spread``."""
-        start = self._starts.get(floor, snapshot) if floor is not None else snapshot
+        start = snapshot if floor is None else self._starts.get(floor, snapshot)
         return super().rollout(start, obs, action, turned, floor)
 
 
