@@ -355,72 +355,75 @@ def test_candidate_values_builds_resumes_and_fits(tmp_path):
     assert 0.0 <= summary["history"][-1]["chosen_0.0"] <= 1.0
 
 
-def test_twin_search_restores_the_episode_and_without_errors_is_the_blind_search():
+@pytest.fixture
+def fixed_layout_env():
+    """The twin search's env: the single set, the panels in their fixed places."""
     from sadem.agents.config import get_preset
-    from sadem.policies.lookahead import LookaheadPolicy
-    from sadem.policies.scripted import ScriptedPolicy
     from sadem.training.run import env_factory
 
-    bench = load_script("twin_search")
     env = env_factory(RunConfig(layout="fixed"), get_preset("cpu"))()
+    yield env
+    env.close()
+
+
+def test_twin_search_restores_the_episode_and_without_errors_is_the_blind_search(
+    fixed_layout_env,
+):
+    from sadem.policies.lookahead import LookaheadPolicy
+    from sadem.policies.scripted import ScriptedPolicy
+
+    bench = load_script("twin_search")
+    env = fixed_layout_env
     base = env.unwrapped
-    try:
-        obs, info = env.reset(seed=1_000_003)
-        before = base.snapshot()
-        exact = bench.TwinSearch(base, seed=5, floors=2).act(obs)
-        blind = LookaheadPolicy(base, seed=5, floors=2).search(obs).action
-        np.testing.assert_array_equal(exact, blind)
-        twin = bench.TwinSearch(base, (0.002, 0.05), nominal_mass=True, seed=5, floors=2)
-        twin.act(obs)
-        after = base.snapshot()
-        np.testing.assert_array_equal(after.physics, before.physics)
-        assert (base.mass, base.floor_friction) == (info["mass"], info["floor_friction"])
-        unsearched = bench.TwinSearch(base, seed=5, floors=2, search_steps=0).act(obs)
-        np.testing.assert_array_equal(unsearched, ScriptedPolicy().act(obs))
-        with pytest.raises(ValueError, match="floors must be >= 1"):
-            bench.TwinSearch(base, floors=0)
-    finally:
-        env.close()
+    obs, info = env.reset(seed=1_000_003)
+    before = base.snapshot()
+    exact = bench.TwinSearch(base, seed=5, floors=2).act(obs)
+    blind = LookaheadPolicy(base, seed=5, floors=2).search(obs).action
+    np.testing.assert_array_equal(exact, blind)
+    twin = bench.TwinSearch(base, (0.002, 0.05), nominal_mass=True, seed=5, floors=2)
+    twin.act(obs)
+    after = base.snapshot()
+    np.testing.assert_array_equal(after.physics, before.physics)
+    assert (base.mass, base.floor_friction) == (info["mass"], info["floor_friction"])
+    unsearched = bench.TwinSearch(base, seed=5, floors=2, search_steps=0).act(obs)
+    np.testing.assert_array_equal(unsearched, ScriptedPolicy().act(obs))
+    with pytest.raises(ValueError, match="floors must be >= 1"):
+        bench.TwinSearch(base, floors=0)
     a = [{"success": s} for s in (True, True, False, True)]
     b = [{"success": s} for s in (False, True, False, False)]
     assert bench.paired(a, b) == (0.5, pytest.approx(np.std([1, 0, 0, 1], ddof=1) / 2))
 
 
-def test_twin_search_spread_starts_each_floor_from_its_own_draw(monkeypatch):
-    from sadem.agents.config import get_preset
+def test_twin_search_spread_starts_each_floor_from_its_own_draw(fixed_layout_env, monkeypatch):
     from sadem.policies.lookahead import LookaheadPolicy
-    from sadem.training.run import env_factory
 
     bench = load_script("twin_search")
-    env = env_factory(RunConfig(layout="fixed"), get_preset("cpu"))()
+    env = fixed_layout_env
     base = env.unwrapped
-    try:
-        obs, _ = env.reset(seed=1_000_003)
-        before = base.snapshot()
-        exact = bench.TwinSearch(base, seed=5, floors=2, spread=True).act(obs)
-        blind = LookaheadPolicy(base, seed=5, floors=2).search(obs).action
-        np.testing.assert_array_equal(exact, blind)
+    obs, _ = env.reset(seed=1_000_003)
+    before = base.snapshot()
+    exact = bench.TwinSearch(base, seed=5, floors=2, spread=True).act(obs)
+    blind = LookaheadPolicy(base, seed=5, floors=2).search(obs).action
+    np.testing.assert_array_equal(exact, blind)
 
-        starts = []
-        rollout = LookaheadPolicy.rollout
+    starts = []
+    rollout = LookaheadPolicy.rollout
 
-        def spy(self, snapshot, obs, action, turned=False, floor=None):
-            starts.append((floor, snapshot.physics.copy()))
-            return rollout(self, snapshot, obs, action, turned, floor)
+    def spy(self, snapshot, obs, action, turned=False, floor=None):
+        starts.append((floor, snapshot.physics.copy()))
+        return rollout(self, snapshot, obs, action, turned, floor)
 
-        monkeypatch.setattr(LookaheadPolicy, "rollout", spy)
-        twin = bench.TwinSearch(base, (0.002, 0.05), seed=5, floors=2, candidates=2, spread=True)
-        twin.act(obs)
-        by_floor = {}
-        for floor, physics in starts:
-            if floor is not None:
-                by_floor.setdefault(floor, []).append(physics)
-        assert len(by_floor) == 2
-        first, second = by_floor.values()
-        assert len(first) > 1 and all(np.array_equal(first[0], p) for p in first)
-        assert not np.array_equal(first[0], second[0])
-        assert not np.array_equal(first[0], before.physics)
-        assert twin._starts == {}
-        np.testing.assert_array_equal(base.snapshot().physics, before.physics)
-    finally:
-        env.close()
+    monkeypatch.setattr(LookaheadPolicy, "rollout", spy)
+    twin = bench.TwinSearch(base, (0.002, 0.05), seed=5, floors=2, candidates=2, spread=True)
+    twin.act(obs)
+    by_floor = {}
+    for floor, physics in starts:
+        if floor is not None:
+            by_floor.setdefault(floor, []).append(physics)
+    assert len(by_floor) == 2
+    first, second = by_floor.values()
+    assert len(first) > 1 and all(np.array_equal(first[0], p) for p in first)
+    assert not np.array_equal(first[0], second[0])
+    assert not np.array_equal(first[0], before.physics)
+    assert twin._starts == {}
+    np.testing.assert_array_equal(base.snapshot().physics, before.physics)
