@@ -159,13 +159,13 @@ def main() -> None:
         for seed in tqdm(range(args.seed, args.seed + args.episodes), desc="scenes"):
             policy = TwinSearch(
                 env.unwrapped,
-                error,
-                args.nominal_mass,
-                seed,
-                args.floors,
-                args.candidates,
-                args.spread,
-                args.search_steps,
+                pose_error=error,
+                nominal_mass=args.nominal_mass,
+                seed=seed,
+                floors=args.floors,
+                candidates=args.candidates,
+                spread=args.spread,
+                search_steps=args.search_steps,
             )
             twin.append(run_episode(env, policy, seed).record())
             scripted.append(run_episode(env, ScriptedPolicy(), seed).record())
