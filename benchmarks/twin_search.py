@@ -40,14 +40,14 @@ from tqdm import tqdm
 
 import sadem  # noqa: F401  (registers the envs)
 from sadem.agents.config import get_preset
-from sadem.envs.manipulate import EnvSnapshot, ManipulateEnv
+from sadem.envs.manipulate import ManipulateEnv
 from sadem.evaluation.rollout import run_episode, summarize
-from sadem.policies.lookahead import LookaheadPolicy, RolloutOutcome, Transition
+from sadem.policies.lookahead import SpreadSearch
 from sadem.policies.scripted import ScriptedPolicy
 from sadem.training.run import RunConfig, env_factory
 
 
-class TwinSearch(LookaheadPolicy):
+class TwinSearch(SpreadSearch):
     """The blind lookahead searching from an estimate of the state (module docstring).
 
     Args:
@@ -74,19 +74,17 @@ class TwinSearch(LookaheadPolicy):
         spread: bool = False,
         search_steps: int = 3,
     ) -> None:
-        if floors < 1:
-            raise ValueError(
-                f"a twin does not know the floor friction: floors must be >= 1, got {floors}"
-            )
         super().__init__(
-            env, candidates=candidates, search_steps=search_steps, seed=seed, floors=floors
+            env,
+            pose_error=pose_error,
+            floors=floors,
+            candidates=candidates,
+            search_steps=search_steps,
+            seed=seed,
         )
-        self.pose_error = pose_error
         self.nominal_mass = nominal_mass
         self._errors = np.random.default_rng([seed, 2])
         self.spread = spread
-        self._spread = np.random.default_rng([seed, 3])
-        self._starts: dict[float, EnvSnapshot] = {}
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         env = self.env
@@ -98,33 +96,11 @@ class TwinSearch(LookaheadPolicy):
             env.set_mass(env.nominal_mass)
         sigma_xy, sigma_yaw = self.pose_error
         env.shift_object(self._errors.normal(0.0, sigma_xy, 2), self._errors.normal(0.0, sigma_yaw))
-        if self.spread:
-            estimate = env.snapshot()
-            for floor in self._floor_grid:
-                env.restore(estimate)
-                env.shift_object(
-                    self._spread.normal(0.0, sigma_xy, 2), self._spread.normal(0.0, sigma_yaw)
-                )
-                self._starts[floor] = env.snapshot()
-            env.restore(estimate)
-        action = self.search(obs).action
-        self._starts.clear()
+        action = self.search_spread(obs) if self.spread else self.search(obs).action
         if self.nominal_mass:
             env.set_mass(mass)
         env.restore(truth)
         return action
-
-    def rollout(
-        self,
-        snapshot: EnvSnapshot,
-        obs: dict[str, np.ndarray],
-        action: np.ndarray,
-        turned: bool = False,
-        floor: float | None = None,
-    ) -> tuple[RolloutOutcome, list[Transition]]:
-        """The lookahead's rollout, from that floor's own start when ``spread``."""
-        start = snapshot if floor is None else self._starts.get(floor, snapshot)
-        return super().rollout(start, obs, action, turned, floor)
 
 
 def paired(a: list[dict], b: list[dict]) -> tuple[float, float]:

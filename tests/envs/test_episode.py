@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from sadem.core.geometry import Pose, quaternion_distance
 from sadem.envs.episode import EpisodeSampler, Randomization
 from sadem.sim.cache import SceneCache
 from sadem.sim.objects import resolve_objects
@@ -58,3 +59,21 @@ def test_floor_quantiles_stand_for_the_friction_draw():
     assert r.floor_quantiles(1).tolist() == [0.875]
     with pytest.raises(ValueError, match="n counts floors and must be >= 1, got 0"):
         r.floor_quantiles(0)
+
+
+def test_scale_and_pose_options_pin_the_size_and_the_initial_pose():
+    sampler = EpisodeSampler("mixed", "fixed")
+    drawn = stage(sampler, 4)
+    big = stage(sampler, 4, scale=1.05)
+    assert big.scale == 1.05 and big.k_s == drawn.k_s  # the other draws keep their order
+    nominal = np.ptp(big.obj.hull_vertices, axis=0)
+    np.testing.assert_allclose(np.ptp(big.scene.obj.hull_vertices, axis=0), 1.05 * nominal)
+    pose = Pose(*drawn.scene.object_pose())
+    placed = stage(sampler, 9, scale=drawn.scale, pose=pose)
+    pos, quat = placed.scene.object_pose()
+    assert np.linalg.norm(pos - pose.pos) < 1e-3  # settled where it was put
+    assert quaternion_distance(quat / np.linalg.norm(quat), pose.quat) < np.radians(1.0)
+    with pytest.raises(ValueError, match="scale must be finite and > 0, got -1"):
+        stage(sampler, 0, scale=-1.0)
+    with pytest.raises(ValueError, match="reset option 'pose' must be a Pose, got"):
+        stage(sampler, 0, pose=(0.0, 0.0, 0.1))

@@ -364,3 +364,42 @@ def test_a_renderer_left_open_exits_quietly(tmp_path):
     if "rendering needs OpenGL" in done.stderr:
         pytest.skip("no OpenGL on this machine")
     assert done.returncode == 0 and "Error" not in done.stderr, done.stderr
+
+
+def test_a_twin_reset_to_an_episode_s_state_continues_it():
+    """``scale``, ``pose``, ``target`` and ``set_observation`` stage another env's scene:
+    with its mass and floor, the same push then does the same thing there."""
+    real = small_env(stiffness="rigid", action_type="poke", layout="fixed")
+    twin = small_env(stiffness="rigid", action_type="poke", layout="fixed")
+    obs, info = real.reset(seed=5, options={"scale": 1.05})
+    pose = real._current_pose()
+    twin.reset(
+        seed=0,
+        options={"stiffness": "rigid", "scale": 1.05, "pose": pose, "target": real.target},
+    )
+    twin.set_mass(info["mass"])
+    twin.set_floor_friction(info["floor_friction"])
+    twin.set_observation(obs["object_points"], obs["object_normals"], steps=0)
+    action = poke_action(obs)
+    *_, real_info = real.step(action)
+    *_, twin_info = twin.step(action)
+    assert abs(twin_info["distance"] - real_info["distance"]) < 0.005
+    np.testing.assert_allclose(twin._current_pose().pos, real._current_pose().pos, atol=0.005)
+
+    twin.set_observation(obs["object_points"], obs["object_normals"], steps=twin.task.max_steps - 1)
+    *_, terminated, truncated, _ = twin.step(action)
+    assert truncated or terminated  # the last step of the episode
+    points = obs["object_points"]
+    with pytest.raises(ValueError, match=r"shape \(64, 3\), got \(63, 3\)"):
+        twin.set_observation(points[:63], obs["object_normals"][:63], steps=0)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        twin.set_observation(np.full_like(points, np.nan), obs["object_normals"], steps=0)
+    with pytest.raises(ValueError, match=r"steps taken must be in \[0, 9\]"):
+        twin.set_observation(points, obs["object_normals"], steps=10)
+    episode = twin.sampler.stage(
+        twin._cache, np.random.default_rng(0), {}, twin.task, twin.primitive
+    )
+    with pytest.raises(ValueError, match=r"\['pose', 'scale'\] cannot change a given episode"):
+        twin.reset(seed=0, options={"episode": episode, "pose": pose, "scale": 1.0})
+    real.close()
+    twin.close()

@@ -178,4 +178,5 @@ def test_eval_low_runs_the_blind_lookahead_and_refuses_floors_for_another_policy
     assert main([*argv, "--baseline", "lookahead", "--seed", str(SEEDS[0])]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 1
     assert main([*argv, "--baseline", "scripted"]) != 0
-    assert "--floors applies to --baseline lookahead, got --floors 2" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--floors applies to --baseline lookahead or twin, got --floors 2" in err

@@ -9,6 +9,8 @@ from pathlib import Path
 from sadem.cli.args import non_negative_int, positive_int
 
 SCENE_FLAGS = ("objects", "stiffness", "action_type", "layout")
+SEARCHES = ("lookahead", "twin")
+"""The baselines that search a simulator (``--floors`` applies to them)."""
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -29,9 +31,11 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     )
     who.add_argument(
         "--baseline",
-        choices=("random", "scripted", "lookahead"),
+        choices=("random", "scripted", "lookahead", "twin"),
         help="a reference policy instead of an agent (lookahead: the scripted strategies "
-        "improved by simulated rollouts, a privileged demonstrator)",
+        "improved by simulated rollouts, a privileged demonstrator; twin: the same search "
+        "in a simulated twin staged from the observation alone, blind to the floor "
+        "friction, the mass and the exact pose; needs the twin extra and --layout fixed)",
     )
     low.add_argument("--preset", default=None, help="expected preset of the checkpoint")
     low.add_argument("--objects", default=None, help="object set or object name")
@@ -67,10 +71,11 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     low.add_argument(
         "--floors",
         type=non_negative_int,
-        default=0,
+        default=None,
         metavar="K",
         help="--baseline lookahead: search blind to the episode's floor friction, rolling "
-        "every action out on K floors standing for its draw (default 0: the episode's own)",
+        "every action out on K floors standing for its draw (default 0: the episode's own); "
+        "--baseline twin: the floors it searches on (default 8)",
     )
     low.add_argument("--json", action="store_true", help="print one JSON object")
     low.add_argument("--env", default=None, help=argparse.SUPPRESS)
@@ -186,16 +191,26 @@ def _eval_low(args: argparse.Namespace) -> int:
             f"--baseline lookahead searches in the simulator's own scene; it takes --clouds "
             f"mesh, got --clouds {args.clouds}"
         )
-    if args.floors and args.baseline != "lookahead":
-        raise ValueError(f"--floors applies to --baseline lookahead, got --floors {args.floors}")
+    if args.floors is not None and args.baseline not in SEARCHES:
+        raise ValueError(
+            f"--floors applies to --baseline {' or '.join(SEARCHES)}, got --floors {args.floors}"
+        )
+    if args.baseline == "twin" and args.floors == 0:
+        raise ValueError("--baseline twin does not know the floor friction: give --floors >= 1")
+    if args.baseline == "twin" and (args.layout or "fixed") != "fixed":
+        raise ValueError(
+            f"--baseline twin stages the bin's fixed panels; it takes --layout fixed, got "
+            f"--layout {args.layout}"
+        )
     if args.baseline is not None and args.selection != "q1":
         raise ValueError(f"--selection applies to a trained agent, not --baseline {args.baseline}")
     if args.baseline is not None:
-        policy = (
-            None if args.baseline == "lookahead" else reference_policy(args.baseline, args.seed)
+        policy = None if args.baseline in SEARCHES else reference_policy(args.baseline, args.seed)
+        # The twin stages the stiffness from the observation: the probe's estimate.
+        agent = get_preset(
+            args.preset or ("cpu-object-stiffness" if args.baseline == "twin" else "cpu")
         )
-        agent = get_preset(args.preset or "cpu")
-        trained_on: dict[str, str] = {}
+        trained_on = {"layout": "fixed"} if args.baseline == "twin" else {}
         source = args.baseline
     else:
         path = args.checkpoint or shipped_low_level(args.objects)
@@ -227,10 +242,12 @@ def _eval_low(args: argparse.Namespace) -> int:
     adhesive = trained_on.get("adhesive") == "true"
     run = RunConfig(preset=agent.name, env=args.env or MANIPULATE, adhesive=adhesive, **scene)
     env = env_factory(run, agent)()
-    if policy is None:
+    if args.baseline == "lookahead":
         from sadem.policies.lookahead import LookaheadPolicy
 
-        policy = LookaheadPolicy(env.unwrapped, seed=args.seed, floors=args.floors)
+        policy = LookaheadPolicy(env.unwrapped, seed=args.seed, floors=args.floors or 0)
+    if args.baseline == "twin":
+        policy = _twin_policy(env, args)
     twin = None
     try:
         if args.clouds != "mesh":
@@ -247,8 +264,12 @@ def _eval_low(args: argparse.Namespace) -> int:
     finally:
         if twin is not None:
             twin.close()
+        if args.baseline == "twin":
+            policy.close()
         env.close()
     result.update(policy=source, **scene, adhesive=adhesive, seed=args.seed, clouds=args.clouds)
+    if args.baseline in SEARCHES:
+        result["floors"] = policy.settings["floors"] if args.baseline == "twin" else policy.floors
     if args.baseline is None:
         result["selection"] = args.selection
     if twin is not None:
@@ -265,6 +286,25 @@ def _eval_low(args: argparse.Namespace) -> int:
         if args.video is not None:
             print(f"videos: {', '.join(films)}")
     return 0
+
+
+def _twin_policy(env, args: argparse.Namespace):
+    """``--baseline twin``: a :class:`~sadem.real.twin_policy.TwinPolicy` of the env's
+    object set and cloud sizes."""
+    from sadem.cli.real import require_twin
+
+    require_twin()
+    from sadem.real.twin_policy import TwinPolicy
+
+    unwrapped = env.unwrapped
+    return TwinPolicy(
+        unwrapped.objects,
+        floors=8 if args.floors is None else args.floors,
+        max_steps=unwrapped.task.max_steps,
+        n_object_points=unwrapped.n_object_points,
+        n_env_points=unwrapped.n_env_points,
+        seed=args.seed,
+    )
 
 
 def _tracking(source) -> dict[str, float | int]:

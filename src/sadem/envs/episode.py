@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from sadem.core.geometry import Pose
 from sadem.core.types import LAYOUTS, STIFFNESS_KINDS, STIFFNESS_MODES, check_choice, draw
 from sadem.priors.poses import stable_poses
 from sadem.sim.cache import SceneCache
@@ -81,10 +82,15 @@ class EpisodeSampler:
         task: TaskConfig,
         primitive: PrimitiveConfig,
     ) -> Episode:
-        """Draw an episode (``options`` may pin ``object``, ``stiffness``, ``k_s``), write it
-        into the scene and let the object settle in its initial pose."""
+        """Draw an episode (``options`` may pin ``object``, ``stiffness``, ``k_s``, the size
+        ``scale`` and the initial ``pose``), write it into the scene and let the object
+        settle in its initial pose."""
         obj = cache.pick(options.get("object"), rng)
         scale = float(rng.choice(self.randomization.size_scales))
+        if options.get("scale") is not None:
+            scale = float(options["scale"])
+            if not 0.0 < scale < np.inf:
+                raise ValueError(f"scale must be finite and > 0, got {options['scale']!r}")
         stiffness = options.get("stiffness") or draw(self.stiffness_mode, STIFFNESS_KINDS, rng)
         check_choice("stiffness", stiffness, STIFFNESS_KINDS)
         if stiffness == "rigid":
@@ -110,7 +116,11 @@ class EpisodeSampler:
         # After set_physics: the contact springs are normalized by the episode's mass.
         scene.set_compliance(k_s)
         mujoco.mj_resetData(scene.model, scene.data)
-        init = sample_initial(scene.obj, stable_poses(scene.obj), panels, rng, task)
+        init = options.get("pose")
+        if init is None:
+            init = sample_initial(scene.obj, stable_poses(scene.obj), panels, rng, task)
+        elif not isinstance(init, Pose):
+            raise ValueError(f"reset option 'pose' must be a Pose, got {init!r}")
         scene.set_object_pose(init.pos, init.quat)
         scene.park_gripper()
         mujoco.mj_forward(scene.model, scene.data)

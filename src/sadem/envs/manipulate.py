@@ -156,15 +156,27 @@ class ManipulateEnv(BinEnv):
     * ``source``, ``primitive``, ``task``, ``scene``, ``randomization``: config objects.
 
     ``reset(options=...)`` accepts ``object``, ``stiffness`` (``rigid``/``soft``), ``k_s``,
-    ``episode`` (an :class:`~sadem.envs.episode.Episode` staged by another env, e.g.
-    ``DecideEnv.episode`` after its presses: the same scene, continued), ``action_type``
-    and ``target`` (a :class:`~sadem.core.geometry.Pose`, or ``(x, y, yaw)`` for
-    the upright pose there) to pin a scene down. ``snapshot()`` and ``restore(snapshot)``
-    save and return to a state within an episode (e.g. to try several actions from it).
+    ``scale`` (the size factor), ``pose`` (the initial :class:`~sadem.core.geometry.Pose`,
+    settled from there), ``episode`` (an :class:`~sadem.envs.episode.Episode` staged by
+    another env, e.g. ``DecideEnv.episode`` after its presses: the same scene,
+    continued), ``action_type`` and ``target`` (a :class:`~sadem.core.geometry.Pose`, or
+    ``(x, y, yaw)`` for the upright pose there) to pin a scene down. ``snapshot()`` and
+    ``restore(snapshot)`` save and return to a state within an episode (e.g. to try
+    several actions from it); ``set_observation`` makes an episode observed elsewhere
+    continue here (a simulated twin of it, e.g. :class:`~sadem.real.twin_policy.TwinPolicy`).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
-    RESET_OPTIONS = ("object", "stiffness", "k_s", "action_type", "target", "episode")
+    RESET_OPTIONS = (
+        "object",
+        "stiffness",
+        "k_s",
+        "scale",
+        "pose",
+        "action_type",
+        "target",
+        "episode",
+    )
 
     def __init__(
         self,
@@ -360,6 +372,36 @@ class ManipulateEnv(BinEnv):
         self._obs_normals = snapshot.obs_normals.copy()
         self.np_random.bit_generator.state = snapshot.rng_state
 
+    def set_observation(self, points: np.ndarray, normals: np.ndarray, steps: int) -> None:
+        """Continue an episode observed elsewhere: the next step pushes at ``points``
+        ``(N_o, 3)`` with ``normals`` (its action's index is into them), and ``steps``
+        steps of the episode have been taken (the rest of its ``max_steps`` are left).
+        A twin of a scene, reset to its estimated state, so acts as that scene would
+        on the action chosen from its observation.
+
+        Raises:
+            ValueError: other shapes than this env's clouds, values that are not finite,
+                or ``steps`` outside ``[0, max_steps)``.
+        """
+        self._require_reset("set_observation")
+        points = np.asarray(points, dtype=np.float64)
+        normals = np.asarray(normals, dtype=np.float64)
+        shape = (self.n_object_points, 3)
+        if points.shape != shape or normals.shape != shape:
+            raise ValueError(
+                f"set_observation takes points and normals of shape {shape}, got "
+                f"{points.shape} and {normals.shape}"
+            )
+        if not (np.all(np.isfinite(points)) and np.all(np.isfinite(normals))):
+            raise ValueError("set_observation takes finite points and normals, got NaN or inf")
+        if not 0 <= int(steps) < self.task.max_steps:
+            raise ValueError(
+                f"steps taken must be in [0, {self.task.max_steps - 1}] (max_steps "
+                f"{self.task.max_steps}), got {steps}"
+            )
+        self._obs_points, self._obs_normals = points.copy(), normals.copy()
+        self._steps = int(steps)
+
     @property
     def floor_friction(self) -> float:
         """This episode's floor friction (drawn at reset, hidden from the observation)."""
@@ -554,7 +596,7 @@ class ManipulateEnv(BinEnv):
             )
         if episode.scene.cfg != self.scene_cfg:
             raise ValueError("the episode's scene has other scene settings than this env")
-        drawn = {"object", "stiffness", "k_s"} & set(options)
+        drawn = {"object", "stiffness", "k_s", "scale", "pose"} & set(options)
         if drawn:
             raise ValueError(f"reset options {sorted(drawn)} cannot change a given episode")
 

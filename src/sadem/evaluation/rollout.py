@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-from sadem.policies.base import Policy
+from sadem.policies.base import EpisodicPolicy, Policy
 
 OnAction = Callable[[int, dict, np.ndarray, dict], None]
 """Called as ``on_action(step, obs, action, info)`` before each step is executed; ``info``
@@ -73,9 +73,11 @@ def run_episode(
     options: dict[str, Any] | None = None,
     on_action: OnAction | None = None,
 ) -> EpisodeResult:
-    """Reset ``env`` with ``seed`` and ``options`` and act with ``policy`` until the
-    episode terminates or is truncated."""
+    """Reset ``env`` with ``seed`` and ``options`` (and an episodic ``policy``) and act
+    with ``policy`` until the episode terminates or is truncated."""
     obs, info = env.reset(seed=int(seed), options=options)
+    if isinstance(policy, EpisodicPolicy):
+        policy.reset()
     steps, total = 0, 0.0
     done = False
     while not done:

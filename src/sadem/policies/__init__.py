@@ -6,11 +6,14 @@
 - :mod:`~sadem.policies.lookahead`: the scripted strategies improved by rollouts in the
   simulator they act in (a privileged demonstrator).
 
+:mod:`~sadem.real.twin_policy` runs the same search in a simulated twin staged from the
+observation alone (it locates the object by ICP, so it lives with the real pipeline).
+
 One high-level reference shares the interface on ``sadem/Decide-v0``:
 :mod:`~sadem.policies.decision_search`, the decision that maximizes the env's own reward.
 """
 
-from sadem.policies.base import Policy, ScoredPolicy
+from sadem.policies.base import EpisodicPolicy, Policy, ScoredPolicy
 from sadem.policies.random import RandomPolicy
 from sadem.policies.scripted import ScriptedPolicy
 
@@ -30,6 +33,7 @@ def reference_policy(name: str, seed: int = 0) -> Policy:
 
 __all__ = [
     "REFERENCE_POLICIES",
+    "EpisodicPolicy",
     "Policy",
     "RandomPolicy",
     "ScoredPolicy",

@@ -2,7 +2,9 @@
 
 A policy maps one observation of ``sadem/Manipulate-v0`` (a dict of arrays, unbatched)
 to one action. Policies that score the object's points (a critic) also expose
-``point_scores``; the demo and the critic maps use it when it is there.
+``point_scores``; the demo and the critic maps use it when it is there. Policies that
+keep state through an episode (e.g. a tracked pose) expose ``reset``, which the episode
+loops call after every env reset.
 """
 
 from __future__ import annotations
@@ -25,4 +27,13 @@ class ScoredPolicy(Policy, Protocol):
 
     def point_scores(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """``(N_o,)`` scores of the object points of ``obs``; the highest is chosen."""
+        ...
+
+
+@runtime_checkable
+class EpisodicPolicy(Policy, Protocol):
+    """A :class:`Policy` with state through an episode, cleared by :meth:`reset`."""
+
+    def reset(self) -> None:
+        """Forget the last episode: called after every env reset, before the first act."""
         ...

@@ -40,6 +40,10 @@ episode's floor for the result. A label so chosen is a function of what the obse
 shows: the searched first action alone gains 0.09 over the scripted one on the single
 set where one that knows the friction gains 0.26 (``benchmarks/friction_blind.py``).
 
+:class:`SpreadSearch` is the floor-blind search that also allows for an error in the
+object's pose: each floor's rollouts start from the state with the object moved by a
+draw of that error (the search of :class:`~sadem.real.twin_policy.TwinPolicy`).
+
 Candidates are half local (the base action's direction turned by up to
 ``local_angle`` at one of the 8 object points nearest the base action's point) and
 half global (a uniformly drawn point and a uniformly drawn direction), all from a
@@ -57,7 +61,14 @@ from sadem.envs.manipulate import EnvSnapshot, ManipulateEnv
 from sadem.policies.base import Policy
 from sadem.policies.scripted import ScriptedPolicy
 
-__all__ = ["LookaheadPolicy", "RolloutOutcome", "SearchResult", "Transition"]
+__all__ = [
+    "POSE_ERROR",
+    "LookaheadPolicy",
+    "RolloutOutcome",
+    "SearchResult",
+    "SpreadSearch",
+    "Transition",
+]
 
 Transition = tuple[dict[str, np.ndarray], np.ndarray, float, dict[str, np.ndarray], bool, bool]
 """``(obs, action, reward, next_obs, terminated, truncated)``."""
@@ -263,6 +274,89 @@ class LookaheadPolicy:
                 direction /= np.linalg.norm(direction)
             out.append(np.r_[float(index), direction].astype(np.float32))
         return out
+
+
+POSE_ERROR = (0.25e-3, np.radians(0.6))
+"""The standard deviations of a pose estimate's horizontal offset (m, per axis) and yaw
+(rad) that the search allows for: about ICP's error on the twin rig's fused clouds of the
+box (median 0.27 mm and 0.39 degrees, 90th percentile 0.52 mm and 1.24 degrees)."""
+
+
+class SpreadSearch(LookaheadPolicy):
+    """The lookahead blind to the floor friction, scored across poses of the object.
+
+    :meth:`search_spread` draws, for each of the ``floors`` floors, a start: the env's
+    current state with the object moved by N(0, ``pose_error[0]``) per horizontal axis
+    and turned by N(0, ``pose_error[1]``) in yaw
+    (:meth:`~sadem.envs.manipulate.ManipulateEnv.shift_object`). Every candidate's
+    rollout on that floor starts there (common random numbers: all candidates meet the
+    same starts), so an action is scored by how it does where the object may be, not at
+    the one estimate. :meth:`search` without the spread is the plain floor-blind
+    lookahead.
+
+    Args:
+        env: the unwrapped env searched (restored to the state it was found in).
+        pose_error: the standard deviations (m, rad) of the starts' offsets and yaws.
+        floors: quantile floors each action is rolled out on (> 0).
+        candidates: actions tried besides the scripted one at each searched step.
+        search_steps: the steps of an episode at which to search.
+        seed: the candidates' generator (the starts draw from ``[seed, 3]``).
+    """
+
+    def __init__(
+        self,
+        env: ManipulateEnv,
+        pose_error: tuple[float, float] = POSE_ERROR,
+        floors: int = 8,
+        candidates: int = 16,
+        search_steps: int = 10,
+        seed: int = 0,
+    ) -> None:
+        if floors < 1:
+            raise ValueError(
+                f"a search blind to the floor friction: floors must be >= 1, got {floors}"
+            )
+        if not (np.all(np.isfinite(pose_error)) and min(pose_error) >= 0.0):
+            raise ValueError(
+                f"pose_error holds standard deviations (m, rad) >= 0, got {tuple(pose_error)}"
+            )
+        super().__init__(
+            env, candidates=candidates, search_steps=search_steps, seed=seed, floors=floors
+        )
+        self.pose_error = (float(pose_error[0]), float(pose_error[1]))
+        self._spread = np.random.default_rng([seed, 3])
+        self._starts: dict[float, EnvSnapshot] = {}
+
+    def search_spread(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """The best action from the env's current state, each floor's rollouts from its
+        own start (class docstring); the env is restored to the state it was found in."""
+        env = self.env
+        estimate = env.snapshot()
+        sigma_xy, sigma_yaw = self.pose_error
+        for floor in self._floor_grid:
+            env.restore(estimate)
+            env.shift_object(
+                self._spread.normal(0.0, sigma_xy, 2), self._spread.normal(0.0, sigma_yaw)
+            )
+            self._starts[floor] = env.snapshot()
+        env.restore(estimate)
+        try:
+            return self.search(obs).action
+        finally:
+            self._starts.clear()
+            env.restore(estimate)
+
+    def rollout(
+        self,
+        snapshot: EnvSnapshot,
+        obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        turned: bool = False,
+        floor: float | None = None,
+    ) -> tuple[RolloutOutcome, list[Transition]]:
+        """The lookahead's rollout, from that floor's own start during a spread search."""
+        start = snapshot if floor is None else self._starts.get(floor, snapshot)
+        return super().rollout(start, obs, action, turned, floor)
 
 
 def _turn(direction: np.ndarray, max_angle: float, rng: np.random.Generator) -> np.ndarray:

@@ -62,7 +62,7 @@ from sadem.core.io import atomic_path, atomic_write_text
 from sadem.core.types import ACTION_TYPES, check_choice
 from sadem.envs.base import WORLD_BOUND
 from sadem.envs.manipulate import SOFTNESS
-from sadem.policies.base import Policy
+from sadem.policies.base import EpisodicPolicy, Policy
 from sadem.priors.poses import stable_poses
 from sadem.real.cameras import KINECT_NOISE, Calibration, CameraRig, SimRig
 from sadem.real.localization import follow, locate, symmetric_angle, symmetric_pose, symmetries
@@ -620,6 +620,8 @@ def run_episode(
             f"episode {episode}: {record.stiffness} {obj.name}, k_s estimate "
             f"{k_est:.0f} N/m from presses of {np.round(forces, 2).tolist()} N -> {action_type}"
         )
+        if isinstance(low, EpisodicPolicy):
+            low.reset()
         for step in range(cfg.max_steps):
             s0 = time.perf_counter()
             obs = _observation(
