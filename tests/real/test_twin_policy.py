@@ -118,3 +118,10 @@ def test_eval_low_runs_the_twin_and_checks_its_flags(capsys):
     assert "it takes --layout fixed, got --layout random" in capsys.readouterr().err
     assert main([*argv, "--floors", "0"]) != 0
     assert "give --floors >= 1" in capsys.readouterr().err
+
+
+def test_real_run_takes_one_low_level_policy(capsys):
+    from sadem.cli import main
+
+    assert main(["real", "run", "--scripted", "--twin-search", "--episodes", "1"]) != 0
+    assert "give one of --checkpoint, --scripted and --twin-search" in capsys.readouterr().err

@@ -59,6 +59,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--scripted", action="store_true", help="the scripted strategies instead of an agent"
     )
     run.add_argument(
+        "--twin-search",
+        action="store_true",
+        help="act by searching a simulated twin staged from each observation (the object "
+        "located by ICP, the probed stiffness, the fixed panels, 8 floors for the unseen "
+        "friction) instead of an agent: sadem eval low --baseline twin",
+    )
+    run.add_argument(
         "--clouds",
         default="twin",
         help="the twin's observations: twin (fused noisy clouds + ICP) | mesh (mesh "
@@ -120,8 +127,23 @@ def _policy(args: argparse.Namespace):
     from sadem.policies.checkpoint import checkpoint_policy
     from sadem.policies.scripted import ScriptedPolicy
 
+    if args.scripted + args.twin_search + (args.checkpoint is not None) > 1:
+        raise ValueError("give one of --checkpoint, --scripted and --twin-search")
     if args.scripted:
         return ScriptedPolicy(), None, "scripted strategies"
+    if args.twin_search:
+        from sadem.real.run import RunConfig
+        from sadem.real.twin_policy import TwinPolicy
+
+        cfg = RunConfig()
+        policy = TwinPolicy(
+            args.object,
+            max_steps=args.max_steps,
+            n_object_points=cfg.n_object_points,
+            n_env_points=cfg.n_env_points,
+            seed=args.seed,
+        )
+        return policy, {"observe_stiffness": True}, "twin search"
     path = args.checkpoint or shipped_low_level("single")
     checkpoint = load_low_level(path)
     require_level(checkpoint, "low")
@@ -175,6 +197,7 @@ def _run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from sadem.real.run import CLOUDS, RunConfig, run_episode, summarize
+    from sadem.real.twin_policy import TwinPolicy
     from sadem.sim.objects import get_object
 
     if args.clouds not in CLOUDS:
@@ -213,6 +236,8 @@ def _run(args: argparse.Namespace) -> int:
                 break
     finally:
         cell.close()
+        if isinstance(policy, TwinPolicy):
+            policy.close()
     summary = summarize(records) | {"clouds": args.clouds, "policy": source}
     print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
     return 0
