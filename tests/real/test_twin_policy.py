@@ -125,3 +125,17 @@ def test_real_run_takes_one_low_level_policy(capsys):
 
     assert main(["real", "run", "--scripted", "--twin-search", "--episodes", "1"]) != 0
     assert "give one of --checkpoint, --scripted and --twin-search" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_twin_search_saves_scenes_the_scripted_strategies_lose(env):
+    """Held-out scenes (two soft pokes, a rigid flip) where the scripted strategies fail
+    and the search, seeing only the observation, found a way in an evaluation; with this
+    seed's candidates it saves one of the three (the scripted strategies none)."""
+    policy = small_twin(seed=2_000_000)
+    saved = 0
+    for seed in (2_000_030, 2_000_054, 2_000_089):
+        assert not run_episode(env, ScriptedPolicy(), seed).info["is_success"]
+        saved += run_episode(env, policy, seed).info["is_success"]
+    policy.close()
+    assert saved >= 1
