@@ -32,9 +32,9 @@ and it acts the same behind ``sadem eval low`` as in the real pipeline. Episodes
 told apart by :meth:`TwinPolicy.reset`, which :func:`sadem.evaluation.rollout.run_episode`
 and :func:`sadem.real.run.run_episode` call at each reset.
 
-On the single set's first 100 held-out scenes the benchmark that perturbs the true
-state this way (``benchmarks/twin_search.py --spread --floors 8 --search-steps 10``)
-scored 0.91 against the scripted strategies' 0.68, for about 19 s a scene on one core.
+On the single set's first 100 held-out scenes (``sadem eval low --baseline twin
+--objects single --episodes 100 --seed 2000000``) it scores 0.87 (rigid 1.00, soft
+0.71) against the scripted strategies' 0.68, for about 23 s a scene on one core.
 Needs the ``twin`` extra (Open3D's ICP).
 """
 
