@@ -59,7 +59,7 @@ def test_it_finds_the_size_and_the_pose_from_the_cloud(env):
     for seed, scale in ((2_000_000, 0.95), (2_000_001, 1.0), (2_000_002, 1.05)):
         obs, _ = env.reset(seed=seed, options={"scale": scale})
         policy.reset()
-        policy.act(obs)
+        policy.stage(obs, 0)
         found, truth = policy.located, env._current_pose()
         assert (found.obj.name, found.scale) == ("box", scale)
         assert np.linalg.norm(found.pose.pos - truth.pos) < 0.5e-3
@@ -92,14 +92,14 @@ def test_it_never_touches_the_env_and_searches_only_its_first_steps(env):
 
 
 def test_bad_observations_and_settings_are_refused(env):
-    policy = small_twin(search_steps=0)
+    policy = small_twin()
     obs, _ = env.reset(seed=2_000_000)
     no_softness = {k: v for k, v in obs.items() if k != "softness"}
     with pytest.raises(ValueError, match="'softness' key"):
         policy.act(no_softness)
     broken = dict(obs, object_points=np.where(np.arange(POINTS)[:, None] == 3, np.nan, 0.0))
     with pytest.raises(ValueError, match="object points or normals hold NaN"):
-        policy.act(broken)
+        policy.stage(broken, 0)
     policy.close()
     with pytest.raises(ValueError, match="floors must be >= 1, got 0"):
         small_twin(floors=0)

@@ -161,18 +161,18 @@ class TwinPolicy:
         self.settings = dict(
             floors=floors, candidates=candidates, search_steps=search_steps, pose_error=pose_error
         )
-        SpreadSearch(self.twin, **self.settings)  # the settings' checks, before any episode
         self.seed = seed
         self.locate_yaws = locate_yaws
         self._models: dict[tuple[str, float], tuple[ObjectSpec, IcpTracker]] = {}
         self._episodes = 0
-        self.reset()
+        self.reset()  # also checks the search's settings
 
     def reset(self) -> None:
         """Start a new episode: locate the object anew and count steps from 0."""
         self._episodes += 1
         self._steps = 0
         self._located: Located | None = None
+        # One generator per (seed, episode): the episodes' candidates differ.
         self._search = SpreadSearch(
             self.twin, seed=self.seed * 100_003 + self._episodes, **self.settings
         )
@@ -183,6 +183,21 @@ class TwinPolicy:
         return self._located
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        step = self._steps
+        self._steps += 1
+        if step >= self._search.search_steps:
+            return np.asarray(self._search.base.act(obs), dtype=np.float32)
+        self.stage(obs, step)
+        return self._search.search_spread(obs)
+
+    def stage(self, obs: dict[str, np.ndarray], steps: int) -> None:
+        """Reset the twin (:attr:`twin`) to the scene that ``obs`` shows, ``steps`` steps
+        into its episode: steps 1 and 2 of the module docstring.
+
+        Raises:
+            ValueError: ``obs`` has no ``softness`` key, or NaN in its object cloud.
+            IcpDivergedError: no object of the set fits the object cloud.
+        """
         if SOFTNESS not in obs:
             raise ValueError(
                 f"TwinPolicy stages the object's stiffness from the observation's "
@@ -192,7 +207,6 @@ class TwinPolicy:
         cloud = _cloud(obs)
         pose = self._pose(cloud)
         k_s = k_s_from_softness(float(np.asarray(obs[SOFTNESS]).reshape(-1)[0]))
-        target = target_from_flow(obs["object_points"], obs["goal_flow"], pose)
         located = self._located
         self.twin.reset(
             seed=self.seed,
@@ -203,15 +217,11 @@ class TwinPolicy:
                 **({} if np.isinf(k_s) else {"k_s": k_s}),
                 "pose": pose,
                 "action_type": ACTION_TYPES[int(obs["action_type"])],
-                "target": target,
+                "target": target_from_flow(obs["object_points"], obs["goal_flow"], pose),
             },
         )
         self.twin.set_mass(self.twin.nominal_mass)
-        self.twin.set_observation(obs["object_points"], obs["object_normals"], self._steps)
-        self._steps += 1
-        if self._steps > self._search.search_steps:
-            return np.asarray(self._search.base.act(obs), dtype=np.float32)
-        return self._search.search_spread(obs)
+        self.twin.set_observation(obs["object_points"], obs["object_normals"], steps)
 
     def close(self) -> None:
         self.twin.close()
