@@ -290,7 +290,7 @@ def _eval_low(args: argparse.Namespace) -> int:
 
 def _twin_policy(env, args: argparse.Namespace):
     """``--baseline twin``: a :class:`~sadem.real.twin_policy.TwinPolicy` of the env's
-    object set and cloud sizes."""
+    object set and cloud sizes (its own number of floors unless ``--floors`` says)."""
     from sadem.cli.real import require_twin
 
     require_twin()
@@ -299,7 +299,7 @@ def _twin_policy(env, args: argparse.Namespace):
     unwrapped = env.unwrapped
     return TwinPolicy(
         unwrapped.objects,
-        floors=8 if args.floors is None else args.floors,
+        **({} if args.floors is None else {"floors": args.floors}),
         max_steps=unwrapped.task.max_steps,
         n_object_points=unwrapped.n_object_points,
         n_env_points=unwrapped.n_env_points,
