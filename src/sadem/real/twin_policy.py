@@ -165,7 +165,11 @@ class TwinPolicy:
         self.locate_yaws = locate_yaws
         self._models: dict[tuple[str, float], tuple[ObjectSpec, IcpTracker]] = {}
         self._episodes = 0
-        self.reset()  # also checks the search's settings
+        try:
+            self.reset()  # also checks the search's settings
+        except ValueError:
+            self.twin.close()
+            raise
 
     def reset(self) -> None:
         """Start a new episode: locate the object anew and count steps from 0."""
