@@ -149,3 +149,20 @@ def test_the_poke_presses_within_its_band_of_the_face_top():
     assert ScriptedPolicy().poke_band == pytest.approx(0.006)
     with pytest.raises(ValueError, match="poke_band must be in .* got 0.0"):
         ScriptedPolicy(poke_band=0.0)
+
+
+def test_eval_low_baseline_meets_the_shipped_agents_scenes(tmp_path, capsys, monkeypatch):
+    from sadem.agents import checkpoint as commands
+
+    shipped = commands.shipped_low_level("single")
+    trained_on = commands.read_meta(shipped).trained_on
+    argv = ["eval", "low", "--baseline", "random", "--episodes", "1", "--json"]
+    assert main(argv) == 0
+    printed = json.loads(capsys.readouterr().out.splitlines()[-1])
+    assert {k: printed[k] for k in trained_on} == trained_on
+    assert main([*argv, "--layout", "random"]) == 0
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["layout"] == "random"
+    # Where no agent ships, the baseline takes the training defaults.
+    monkeypatch.setattr(commands, "SHIPPED_CHECKPOINTS", tmp_path)
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["layout"] == "random"

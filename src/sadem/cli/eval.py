@@ -41,7 +41,11 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     low.add_argument("--objects", default=None, help="object set or object name")
     low.add_argument("--stiffness", default=None, help="rigid | soft | mixed")
     low.add_argument("--action-type", default=None, help="poke | flip | mixed")
-    low.add_argument("--layout", default=None, help="fixed | random")
+    low.add_argument(
+        "--layout",
+        default=None,
+        help="fixed | random (default: the agent's; a baseline's: the shipped agent's of the set)",
+    )
     low.add_argument("--episodes", type=positive_int, default=100, help="episodes to run")
     low.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first episode")
     low.add_argument(
@@ -178,7 +182,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _eval_low(args: argparse.Namespace) -> int:
-    from sadem.agents.checkpoint import load_low_level, require_level, shipped_low_level
+    from sadem.agents.checkpoint import (
+        load_low_level,
+        read_meta,
+        require_level,
+        shipped_low_level,
+    )
     from sadem.agents.config import get_preset
     from sadem.core.io import atomic_write_text
     from sadem.evaluation.rollout import evaluate, format_summary
@@ -210,7 +219,11 @@ def _eval_low(args: argparse.Namespace) -> int:
         agent = get_preset(
             args.preset or ("cpu-object-stiffness" if args.baseline == "twin" else "cpu")
         )
-        trained_on = {"layout": "fixed"} if args.baseline == "twin" else {}
+        # A baseline meets the scenes of the agent shipped for the set it is compared to.
+        shipped = shipped_low_level(args.objects)
+        trained_on = read_meta(shipped).trained_on if shipped.is_file() else {}
+        if args.baseline == "twin":
+            trained_on = {**trained_on, "layout": "fixed"}
         source = args.baseline
     else:
         path = args.checkpoint or shipped_low_level(args.objects)
