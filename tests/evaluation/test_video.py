@@ -25,6 +25,26 @@ def test_bad_video_settings_are_refused():
         VideoConfig(fps=0)
 
 
+def test_a_failed_gl_start_is_not_tried_again(monkeypatch):
+    import mujoco
+
+    from sadem.sim import rendering
+
+    calls = []
+
+    def no_gl(*args, **kwargs):
+        calls.append(args)
+        raise RuntimeError("no display")
+
+    monkeypatch.setattr(rendering, "_failure", None)
+    monkeypatch.setattr(mujoco, "Renderer", no_gl)
+    model = mujoco.MjModel.from_xml_string("<mujoco/>")
+    for _ in range(2):
+        with pytest.raises(RenderingUnavailable, match="MUJOCO_GL=osmesa.*no display"):
+            rendering.open_renderer(model, 64, 64)
+    assert len(calls) == 1
+
+
 def test_an_episode_is_filmed_with_captions_at_the_chosen_size(tmp_path):
     from PIL import Image
 

@@ -123,5 +123,5 @@ def _demo(args: argparse.Namespace) -> int:
         print(f"high level: checkpoint {high_path}")
     rows, no_video = run_demo(policy, args.out, cfg, high, decide)
     print(format_rows(rows))
-    print(no_video or f"videos in {args.out}/")
+    print(f"no video: {no_video}" if no_video else f"videos in {args.out}/")
     return 0
