@@ -80,3 +80,27 @@ def test_bad_arguments_exit_with_usage(argv):
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2
+
+
+def test_check_physics_takes_overrides_of_the_world(capsys):
+    argv = ["check-physics", "--seeds", "1", "--soft-model", "contact", "--json"]
+    argv += ["--set", "scene.finger_friction=0.5", "--set", "primitive.relative_strides=true"]
+    argv += ["--k-range", "100", "1000", "--bands", "2", "--forces"]
+    assert main(argv) == 0
+    rates = json.loads(capsys.readouterr().out)
+    assert set(rates) == {"rigid", "soft", "peak_force", "bands"}
+
+
+@pytest.mark.parametrize(
+    "item, match",
+    [
+        ("finger_friction=1", "scene.NAME=VALUE or primitive.NAME=VALUE"),
+        ("scene.finger_friction", "scene.NAME=VALUE or primitive.NAME=VALUE"),
+        ("scene.fingers=1", "SceneConfig has no field 'fingers'"),
+        ("scene.finger_friction=high", "cannot read 'high' as float"),
+        ("primitive.relative_strides=maybe", "cannot read 'maybe' as bool"),
+    ],
+)
+def test_check_physics_refuses_a_bad_override_by_name(item, match, capsys):
+    assert main(["check-physics", "--seeds", "1", "--set", item]) != 0
+    assert match in capsys.readouterr().err

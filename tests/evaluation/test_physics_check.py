@@ -119,3 +119,43 @@ def test_one_object_keeps_the_two_key_shape():
 def test_bad_arguments_are_refused_before_any_episode(kwargs, match):
     with pytest.raises(ValueError, match=match):
         check_physics(**kwargs)
+
+
+def test_the_check_reports_forces_bands_and_chaos_on_request():
+    rates = check_physics(seeds=2, objects="box", forces=True, bands=2, chaos=True)
+    assert set(rates) == {"rigid", "soft", "peak_force", "bands", "chaos"}
+    for stiffness in ("rigid", "soft"):
+        assert all(f > 0.0 for f in rates["peak_force"][stiffness].values())
+    low, high = rates["bands"]
+    assert low["k_low"] == pytest.approx(40.0) and high["k_high"] == pytest.approx(160.0)
+    assert low["k_high"] == pytest.approx(high["k_low"]) == pytest.approx(80.0)
+    # Every soft episode falls in one band.
+    assert sum(b["episodes"]["poke"] for b in rates["bands"]) == 2
+    assert 0.0 <= rates["chaos"] <= 1.0
+
+
+def test_the_check_takes_a_candidate_world():
+    from sadem.sim.primitive import PrimitiveConfig
+
+    scene = SceneConfig(controller="servo", gripper_mass=3.0, force_limit=30.0)
+    rates = check_physics(
+        seeds=1,
+        objects="box",
+        soft_model="contact",
+        scene=scene,
+        primitive=PrimitiveConfig(stride_hold=0.2),
+        k_range=(100.0, 1000.0),
+        bands=1,
+    )
+    assert rates["bands"][0]["k_low"] == pytest.approx(100.0)
+
+
+def test_a_turned_policy_turns_the_push_about_the_vertical():
+    from sadem.evaluation.physics_check import TurnedPolicy
+
+    class Fixed:
+        def act(self, obs):
+            return np.array([3.0, 1.0, 0.0, 0.5], dtype=np.float32)
+
+    action = TurnedPolicy(Fixed(), 90.0).act({})
+    np.testing.assert_allclose(action, [3.0, 0.0, 1.0, 0.5], atol=1e-6)

@@ -6,7 +6,9 @@ command line all accept and print the same words.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
+from typing import TypeVar
 
 import numpy as np
 
@@ -22,6 +24,7 @@ __all__ = [
     "draw",
     "finite_scalar",
     "float_array",
+    "replace_fields",
     "scalar_or_array",
 ]
 
@@ -39,6 +42,9 @@ LAYOUTS = ("fixed", "random")
 
 PLANE, WALL = 0.0, 1.0
 """Labels of the environment cloud P^env (Sec. IV-B): floor points and panel points."""
+
+
+T = TypeVar("T")
 
 
 def check_choice(name: str, value: object, choices: Iterable[object]) -> None:
@@ -81,3 +87,36 @@ def check_unit_interval(name: str, array: np.ndarray) -> None:
 def scalar_or_array(array: np.ndarray) -> float | np.ndarray:
     """Plain ``float`` for all-scalar inputs, so scalar callers get a scalar back."""
     return float(array) if array.ndim == 0 else array
+
+
+def replace_fields(config: T, overrides: dict[str, str]) -> T:
+    """A frozen dataclass ``config`` with fields replaced from text (``{"name": "1.0"}``),
+    each parsed as the type of the field's current value (bool: ``true`` / ``false``;
+    tuple: comma-separated numbers).
+
+    Raises:
+        ValueError: an unknown field or a value that does not parse (both named).
+    """
+    fields = {f.name for f in dataclasses.fields(config)}
+    values = {}
+    for name, text in overrides.items():
+        if name not in fields:
+            raise ValueError(
+                f"{type(config).__name__} has no field {name!r}; fields: {sorted(fields)}"
+            )
+        current = getattr(config, name)
+        try:
+            if isinstance(current, bool):
+                if text.lower() not in ("true", "false"):
+                    raise ValueError("not true or false")
+                values[name] = text.lower() == "true"
+            elif isinstance(current, tuple):
+                values[name] = tuple(float(v) for v in text.split(","))
+            else:
+                values[name] = type(current)(text)
+        except ValueError as exc:
+            raise ValueError(
+                f"{type(config).__name__}.{name}: cannot read {text!r} as "
+                f"{type(current).__name__} ({exc})"
+            ) from exc
+    return dataclasses.replace(config, **values)

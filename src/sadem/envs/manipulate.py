@@ -286,6 +286,7 @@ class ManipulateEnv(BinEnv):
         self.initial = self._current_pose()
         self._env_points, self._env_labels = self.source.env_cloud(panels, rng)
         self._steps = 0
+        self._peak_force = 0.0
         self._episode += 1
         obs = self._observe()
         if self.render_mode == "human":
@@ -312,6 +313,7 @@ class ManipulateEnv(BinEnv):
             on_tick=self._tick,
         )
         self._steps += 1
+        self._peak_force = max(self._peak_force, result.peak_force)
         current = self._current_pose()
         distance = mean_distance(self._distance_points, current, self.target)
         out_of_bounds = bool(
@@ -582,6 +584,7 @@ class ManipulateEnv(BinEnv):
             "mujoco_warnings": int(sum(w.number for w in self._scene.data.warning)),
             "mass": mass,
             "floor_friction": floor_friction,
+            "peak_force": self._peak_force,
         }
 
     def _check_shared(self, episode: Episode, options: dict) -> None:

@@ -622,7 +622,12 @@ def bin_world(
     for pair in list(spec.pairs):
         if pair.geomname1 in ("finger", "palm"):
             spec.delete(pair)
-    spec.delete(spec.equality("gripper_weld"))
+    weld = spec.equality("gripper_weld")
+    if weld is not None:
+        spec.delete(weld)
+    for actuator in list(spec.actuators):
+        if actuator.name.startswith("servo_"):
+            spec.delete(actuator)
     spec.delete(spec.body("gripper"))
     spec.delete(spec.body("gripper_target"))
     return spec

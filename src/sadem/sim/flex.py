@@ -324,7 +324,6 @@ class FlexScene(Scene):
             + 0.01
         )
         self._is_gripper_or_none = np.r_[self._is_gripper, False]  # index -1: no geom
-        self._weld = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "gripper_weld")
 
     # -- physical properties -------------------------------------------------------
 
@@ -410,7 +409,7 @@ class FlexScene(Scene):
         surface = d.flexvert_xpos[self._vertices][top].copy()
         surface[2] += VERTEX_RADIUS
         radius = self.cfg.finger_radius
-        d.eq_active[self._weld] = 0
+        self.set_controller_active(False)
         try:
             self.teleport_gripper(surface + np.array([0.0, 0.0, radius]))
             d.xfrc_applied[self.gripper_body, 2] = -force
@@ -423,7 +422,7 @@ class FlexScene(Scene):
                 heights[i] = d.qpos[self.gripper_qpos][2] - radius
         finally:
             d.xfrc_applied[self.gripper_body] = 0.0
-            d.eq_active[self._weld] = 1
+            self.set_controller_active(True)
             self.set_young(previous)
             mujoco.mj_resetData(m, d)
         indentation = float(surface[2] - heights.mean())

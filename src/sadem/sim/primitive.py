@@ -54,6 +54,9 @@ class PrimitiveConfig:
     min_finger_height: float = 0.002
     max_penetration: float = 0.003
     adhesive: bool = False
+    relative_strides: bool = False
+    stride_hold: float = 0.0
+    hold_speed: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,7 @@ class PrimitiveResult:
 
     blocked: bool
     substeps: int
+    peak_force: float = 0.0
 
 
 def _path(points: list[np.ndarray], speeds: list[float], tick: float) -> np.ndarray:
@@ -103,7 +107,7 @@ def execute(
     substeps = 0
 
     if cfg.adhesive and not first_step:
-        start = d.mocap_pos[scene.mocap_id].copy()
+        start = scene.gripper_target()
         waypoints = [start, pre, contact]
         speeds = [cfg.approach_speed, cfg.approach_speed]
     else:
@@ -115,33 +119,67 @@ def execute(
             return PrimitiveResult(blocked=True, substeps=0)
         waypoints = [pre, contact]
         speeds = [cfg.approach_speed]
-    for _ in range(cfg.n_strides):
+    strides = 0 if cfg.relative_strides else cfg.n_strides
+    for _ in range(strides):
         nxt = waypoints[-1] + cfg.stride * direction
         nxt[2] = max(nxt[2], floor)
         waypoints.append(nxt)
         speeds.append(cfg.push_speed)
 
-    # Soft objects refresh the stiffness torque more often than the mocap target moves
+    # Soft objects refresh the stiffness torque more often than the target moves
     # (under the torque model; compliant contacts need nothing here).
     soft = bool(np.isfinite(k_s)) and scene.cfg.soft_torque
     chunk = (cfg.stiffness_substeps if soft else cfg.control_substeps) * per
     chunks_per_tick = max(1, cfg.control_substeps * per // chunk)
-    for target in _path(waypoints, speeds, tick):
-        d.mocap_pos[scene.mocap_id] = target
-        for _ in range(chunks_per_tick):
-            if soft:
-                _apply_stiffness(scene, k_s)
-            mujoco.mj_step(m, d, chunk)
-        substeps += chunk * chunks_per_tick
-        if on_tick is not None:
-            on_tick()
+    peak = 0.0
+
+    def follow(path: np.ndarray) -> None:
+        nonlocal substeps, peak
+        for target in path:
+            scene.set_gripper_target(target)
+            for _ in range(chunks_per_tick):
+                if soft:
+                    _apply_stiffness(scene, k_s)
+                mujoco.mj_step(m, d, chunk)
+            substeps += chunk * chunks_per_tick
+            peak = max(peak, _contact_force(scene))
+            if on_tick is not None:
+                on_tick()
+
+    def hold() -> None:
+        # The servo lags its ramp; hold the target until the gripper comes to rest
+        # (reached, or blocked by the object) before the next stride starts from it.
+        for _ in range(int(round(cfg.stride_hold / tick))):
+            if np.linalg.norm(d.qvel[scene.gripper_qvel]) < cfg.hold_speed:
+                break
+            follow(np.array([scene.gripper_target()]))
+
+    follow(_path(waypoints, speeds, tick))
+    hold()
+    if cfg.relative_strides:
+        # Each stride starts where the gripper is, not where the last one aimed: an
+        # object that carries the finger along moves the next stride's start with it,
+        # and a blocked stride does not wind the servo up (delta control, as HACMan's
+        # operational-space controller runs it).
+        for _ in range(cfg.n_strides):
+            start = scene.gripper_position()
+            end = start + cfg.stride * direction
+            end[2] = max(end[2], floor)
+            follow(_path([start, end], [cfg.push_speed], tick))
+            hold()
     if soft:
         d.xfrc_applied[scene.object_body] = 0.0
 
     if not cfg.adhesive:
         scene.park_gripper()
     substeps += settle(scene, cfg)
-    return PrimitiveResult(blocked=False, substeps=substeps)
+    return PrimitiveResult(blocked=False, substeps=substeps, peak_force=peak)
+
+
+def _contact_force(scene: Scene) -> float:
+    """Magnitude (N) of the gripper's total contact force on the object now."""
+    _, forces = scene.gripper_contacts()
+    return float(np.linalg.norm(forces.sum(axis=0))) if len(forces) else 0.0
 
 
 def _apply_stiffness(scene: Scene, k_s: float) -> None:

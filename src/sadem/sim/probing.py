@@ -221,7 +221,7 @@ def _press(
         if _force(scene) > 0.0:
             break
         mocap = mocap - step * normal
-        d.mocap_pos[scene.mocap_id] = mocap
+        scene.set_gripper_target(mocap)
         mujoco.mj_step(m, d, substeps)
     readings = []
     for i in range(n_hold):
@@ -230,7 +230,7 @@ def _press(
         # Never push the target past max_depth, nor pull it back beyond the standoff.
         depth = float(np.clip((contact - mocap) @ normal, -cfg.standoff, cfg.max_depth))
         mocap = contact - depth * normal
-        d.mocap_pos[scene.mocap_id] = mocap
+        scene.set_gripper_target(mocap)
         mujoco.mj_step(m, d, substeps)
         if i >= n_hold - n_read:
             readings.append(_force(scene))

@@ -28,6 +28,10 @@ from sadem.sim.stiffness import SOFT_MODELS, contact_solimp, contact_solref
 
 _NO_CONTACTS = (np.zeros((0, 3)), np.zeros((0, 3)))
 
+CONTROLLERS = ("weld", "servo")
+"""How the gripper follows its target: a soft weld to a mocap body, or a force-limited
+position servo per axis (see :class:`SceneConfig`)."""
+
 PANEL_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
 """Inward normals of the panels at +x, -x, +y, -y."""
 
@@ -58,17 +62,40 @@ class SceneConfig:
     panel_thickness: float = 0.02
     panel_friction: float = 0.35
     finger_friction: float = 0.1
+    finger_torsion: float = 0.003
+    finger_rolling: float = 0.0005
+    finger_condim: int = 3
     finger_radius: float = 0.01
     finger_length: float = 0.08
     gripper_mass: float = 0.2
     # Soft weld: time constant 0.02 s at 0.2 kg is about 500 N/m of servo stiffness.
     weld_solref: tuple[float, float] = (0.02, 1.0)
+    controller: str = "weld"
+    servo_gain: float = 300.0
+    servo_damping_ratio: float = 1.0
+    force_limit: float = float("inf")
     # Behind the far panel and above the overview camera's view: it obstructs nothing.
     reset_position: tuple[float, float, float] = (0.0, 0.5, 0.5)
     soft_model: str = "torque"
 
     def __post_init__(self) -> None:
         check_choice("soft model", self.soft_model, SOFT_MODELS)
+        check_choice("controller", self.controller, CONTROLLERS)
+        if not (self.servo_gain > 0 and self.servo_damping_ratio > 0 and self.force_limit > 0):
+            raise ValueError(
+                f"servo_gain, servo_damping_ratio and force_limit must be > 0, got "
+                f"{self.servo_gain}, {self.servo_damping_ratio}, {self.force_limit}"
+            )
+
+    @property
+    def servo_stiffness(self) -> float:
+        """The servo's stiffness (N/m): its gain (1/s^2) times the gripper's mass."""
+        return self.servo_gain * self.gripper_mass
+
+    @property
+    def servo_damping(self) -> float:
+        """The servo's damping (N s/m)."""
+        return 2.0 * self.servo_damping_ratio * np.sqrt(self.servo_gain) * self.gripper_mass
 
     @property
     def soft_torque(self) -> bool:
@@ -237,7 +264,8 @@ def build_spec(
         size=[cfg.finger_radius, half, 0],
         pos=[0, 0, half],
         mass=cfg.gripper_mass * 0.4,
-        friction=[cfg.finger_friction, 0.003, 0.0005],
+        friction=[cfg.finger_friction, cfg.finger_torsion, cfg.finger_rolling],
+        condim=cfg.finger_condim,
         priority=3,
         rgba=[0.25, 0.25, 0.28, 1],
     )
@@ -257,21 +285,25 @@ def build_spec(
         size=[0.045, 0.015, 0.012],
         pos=[0, 0, cfg.finger_length + 0.012],
         mass=cfg.gripper_mass * 0.6,
-        friction=[cfg.finger_friction, 0.003, 0.0005],
+        friction=[cfg.finger_friction, cfg.finger_torsion, cfg.finger_rolling],
+        condim=cfg.finger_condim,
         priority=3,
         rgba=[0.2, 0.2, 0.22, 1],
     )
-    spec.add_equality(
-        type=mujoco.mjtEq.mjEQ_WELD,
-        name="gripper_weld",
-        name1="gripper_target",
-        name2="gripper",
-        objtype=mujoco.mjtObj.mjOBJ_BODY,
-        solref=list(cfg.weld_solref),
-        # anchor, relative pose (identity: the fingertip sits on the target), torque scale;
-        # a zero quaternion would make MuJoCo take the offset of the initial configuration.
-        data=[0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0],
-    )
+    if cfg.controller == "weld":
+        spec.add_equality(
+            type=mujoco.mjtEq.mjEQ_WELD,
+            name="gripper_weld",
+            name1="gripper_target",
+            name2="gripper",
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            solref=list(cfg.weld_solref),
+            # anchor, relative pose (identity: the fingertip sits on the target), torque
+            # scale; a zero quaternion would make MuJoCo take the initial offset.
+            data=[0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0],
+        )
+    else:
+        _add_servo(spec, cfg)
 
     if rigid_object:
         _add_rigid_object(spec, obj, cfg)
@@ -298,6 +330,32 @@ def build_spec(
             density=0.0,
         )
     return spec
+
+
+SERVO_AXES = ("gripper_x", "gripper_y", "gripper_z")
+
+
+def _add_servo(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
+    """One position servo per gripper axis: ``F = k (target - x) - b v``, clamped to
+    ``+-force_limit`` per axis (``k``, ``b``: :attr:`SceneConfig.servo_stiffness`,
+    :attr:`SceneConfig.servo_damping`). The target is the actuator's control, which
+    :meth:`Scene.set_gripper_target` writes."""
+    k, b = cfg.servo_stiffness, cfg.servo_damping
+    limited = bool(np.isfinite(cfg.force_limit))
+    for joint in SERVO_AXES:
+        spec.add_actuator(
+            name=f"servo_{joint}",
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            target=joint,
+            gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+            gainprm=[k] + [0.0] * 9,
+            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+            biasprm=[0.0, -k, -b] + [0.0] * 7,
+            forcelimited=mujoco.mjtLimited.mjLIMITED_TRUE
+            if limited
+            else mujoco.mjtLimited.mjLIMITED_FALSE,
+            forcerange=[-cfg.force_limit, cfg.force_limit] if limited else [0.0, 0.0],
+        )
 
 
 OBJECT_RGBA = (0.9, 0.55, 0.2, 1.0)
@@ -349,16 +407,18 @@ def _add_object_pairs(spec: mujoco.MjSpec, cfg: SceneConfig, n_parts: int) -> No
     priority rule gives the dynamic one: those of the finger and palm (priority 3,
     condim 3) and of the panels (priority 2, condim 4).
     """
-    others = [("finger", cfg.finger_friction, 3), ("palm", cfg.finger_friction, 3)]
-    others += [(f"panel_{i}", cfg.panel_friction, 4) for i in range(4)]
-    for name, mu, condim in others:
+    finger = (cfg.finger_friction, cfg.finger_torsion, cfg.finger_rolling)
+    panel = (cfg.panel_friction, 0.003, 0.0005)
+    others = [("finger", finger, cfg.finger_condim), ("palm", finger, cfg.finger_condim)]
+    others += [(f"panel_{i}", panel, 4) for i in range(4)]
+    for name, (mu, torsion, rolling), condim in others:
         for k in range(n_parts):
             spec.add_pair(
                 name=f"pair_{name}_{k}",
                 geomname1=name,
                 geomname2=f"object_{k}",
                 condim=condim,
-                friction=[mu, mu, 0.003, 0.0005, 0.0005],
+                friction=[mu, mu, torsion, rolling, rolling],
                 solref=list(RIGID_SOLREF),
                 solimp=list(RIGID_SOLIMP),
             )
@@ -411,6 +471,10 @@ class Scene:
         self.ghost_id = m.body_mocapid[
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "target_ghost")
         ]
+        self._weld = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "gripper_weld")
+        self._servo = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"servo_{j}") for j in SERVO_AXES]
+        )
         gx = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "gripper_x")
         self.gripper_qpos = slice(m.jnt_qposadr[gx], m.jnt_qposadr[gx] + 3)
         self.gripper_qvel = slice(m.jnt_dofadr[gx], m.jnt_dofadr[gx] + 3)
@@ -520,6 +584,33 @@ class Scene:
         m.pair_solref[:] = [contact_solref(k_s, float(a)) for a in inv_weight]
         m.pair_solimp[:] = contact_solimp()
 
+    def set_gripper_target(self, pos: np.ndarray) -> None:
+        """Where the controller drives the gripper's origin (the mocap target the weld
+        follows, or the servos' set points; the marker shows it either way)."""
+        d = self.data
+        d.mocap_pos[self.mocap_id] = pos
+        if self.model.nu:
+            d.ctrl[self._servo] = pos
+
+    def gripper_target(self) -> np.ndarray:
+        """The controller's current target ``(3,)``."""
+        return self.data.mocap_pos[self.mocap_id].copy()
+
+    def gripper_position(self) -> np.ndarray:
+        """Where the gripper's origin (the fingertip's centre) is ``(3,)``."""
+        return self.data.qpos[self.gripper_qpos].copy()
+
+    def set_controller_active(self, active: bool) -> None:
+        """Switch the controller on or off (off: the gripper floats free, e.g. to press
+        it with a known force)."""
+        m, d = self.model, self.data
+        if self._weld >= 0:
+            d.eq_active[self._weld] = int(active)
+        if m.nu:
+            m.actuator_gainprm[self._servo, 0] = self.cfg.servo_stiffness if active else 0.0
+            m.actuator_biasprm[self._servo, 1] = -self.cfg.servo_stiffness if active else 0.0
+            m.actuator_biasprm[self._servo, 2] = -self.cfg.servo_damping if active else 0.0
+
     def park_gripper(self) -> None:
         """Teleport the gripper (and its mocap target) to the reset pose, at rest."""
         self.teleport_gripper(np.asarray(self.cfg.reset_position))
@@ -528,7 +619,7 @@ class Scene:
         d = self.data
         d.qpos[self.gripper_qpos] = pos
         d.qvel[self.gripper_qvel] = 0.0
-        d.mocap_pos[self.mocap_id] = pos
+        self.set_gripper_target(pos)
 
     def set_object_pose(self, pos: np.ndarray, quat: np.ndarray) -> None:
         d = self.data
