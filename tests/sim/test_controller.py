@@ -95,3 +95,37 @@ def test_a_blocked_push_into_a_panel_stays_below_the_force_limit(relative):
     else:
         # An absolute path winds the servo up to its limit.
         assert max(forces) == pytest.approx(30.0)
+
+
+@pytest.mark.parametrize("free", [False, True])
+def test_a_stroke_free_across_lets_a_side_force_carry_the_finger(free):
+    cfg = SceneConfig(controller="servo", gripper_mass=3.0, force_limit=30.0)
+    scene = _scene(cfg)
+    ys = []
+
+    def tick():
+        # A steady 3 N side force on the tool, as an object turning under it would give.
+        scene.data.xfrc_applied[scene.gripper_body, 1] = 3.0
+        ys.append(scene.gripper_position()[1])
+
+    prim = PrimitiveConfig(free_across=free, stride_hold=0.1)
+    point, normal = np.array([0.0, 0.1, 0.15]), np.array([-1.0, 0.0, 0.0])
+    execute(scene, point, normal, np.array([1.0, 0.0, 0.0]), np.inf, prim, on_tick=tick)
+    drift = max(ys) - 0.1
+    if free:
+        assert drift > 0.02
+    else:
+        assert drift < 3.0 / cfg.servo_stiffness + 1e-3
+
+
+def test_free_across_needs_the_servo():
+    scene = _scene(SceneConfig())
+    with pytest.raises(ValueError, match="free_across needs the servo controller"):
+        execute(
+            scene,
+            np.array([0.0, 0.1, 0.15]),
+            np.array([-1.0, 0.0, 0.0]),
+            np.array([1.0, 0.0, 0.0]),
+            np.inf,
+            PrimitiveConfig(free_across=True),
+        )

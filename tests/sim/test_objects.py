@@ -105,3 +105,20 @@ def test_from_mesh_bad_files_name_the_file(tmp_path):
         wrong = tmp_path / "mesh.txt"
         wrong.write_text("v 0 0 0\n")
         from_mesh(wrong)
+
+
+@pytest.mark.parametrize(
+    "name, order",
+    [("box", 2), ("book", 2), ("hex_prism", 6), ("oct_prism", 8), ("tri_prism", 3)]
+    + [("pent_prism", 5), ("l_bracket", 1), ("can", 72), ("bottle", 72)],
+)
+def test_turn_symmetries_about_z_are_found_from_the_shape(name, order):
+    turns = get_object(name).yaw_symmetries
+    assert len(turns) == order
+    np.testing.assert_allclose(turns, 2 * np.pi * np.arange(order) / order)
+
+
+def test_a_mesh_of_the_user_has_its_symmetries_too(tmp_path):
+    path = tmp_path / "square.stl"
+    trimesh.creation.box(extents=(0.1, 0.1, 0.05)).export(path)
+    assert len(from_mesh(path, progress=False).yaw_symmetries) == 4

@@ -61,3 +61,24 @@ def test_mean_distance_is_eq_7s_point_distance_and_success_needs_both_conditions
     lying = Pose(target.pos, np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0]))
     assert quat_to_mat(lying.quat)[2, 2] == pytest.approx(0.0, abs=1e-9)
     assert not is_success(0.0, lying, CFG)  # on target but not upright
+
+
+def test_the_distance_counts_a_box_standing_half_turned_as_on_target():
+    from sadem.core.geometry import Pose, mat_to_quat, rot_z
+    from sadem.sim.objects import get_object
+    from sadem.tasks.manipulate import mean_distance
+
+    box = get_object("box")
+    points = box.hull_vertices
+    target = Pose(np.array([0.0, 0.0, 0.045]), mat_to_quat(rot_z(0.3)))
+    turned = Pose(target.pos, mat_to_quat(rot_z(0.3 + np.pi)))
+    assert mean_distance(points, turned, target) > 0.05
+    assert mean_distance(points, turned, target, box.yaw_symmetries) == pytest.approx(0.0, abs=1e-9)
+    # A quarter turn is no symmetry of the box.
+    quarter = Pose(target.pos, mat_to_quat(rot_z(0.3 + np.pi / 2)))
+    assert mean_distance(points, quarter, target, box.yaw_symmetries) > 0.03
+    # The nearest equivalent target is taken, never a farther one.
+    near = Pose(target.pos + [0.01, 0.0, 0.0], target.quat)
+    assert mean_distance(points, near, target, box.yaw_symmetries) == pytest.approx(
+        mean_distance(points, near, target)
+    )

@@ -268,6 +268,7 @@ class ManipulateEnv(BinEnv):
         self._points_local = self._cache.surface(episode.obj).points * scale
         self._normals_local = self._cache.surface(episode.obj).normals
         self._distance_points = self._points_local[:N_DISTANCE_POINTS]
+        self._symmetries = self._obj_scaled.yaw_symmetries
         self.action_type = options.get("action_type") or draw(
             self.action_type_mode, ACTION_TYPES, rng
         )
@@ -292,7 +293,9 @@ class ManipulateEnv(BinEnv):
         if self.render_mode == "human":
             self.render()
         return obs, self._info(
-            mean_distance(self._distance_points, self.initial, self.target),
+            mean_distance(
+                self._distance_points, self.initial, self.target, self._symmetries
+            ),
             blocked=False,
             upright=is_upright(self.initial.quat, self.task.upright_tol),
         )
@@ -315,7 +318,9 @@ class ManipulateEnv(BinEnv):
         self._steps += 1
         self._peak_force = max(self._peak_force, result.peak_force)
         current = self._current_pose()
-        distance = mean_distance(self._distance_points, current, self.target)
+        distance = mean_distance(
+            self._distance_points, current, self.target, self._symmetries
+        )
         out_of_bounds = bool(
             np.abs(current.pos[:2]).max() > self.scene_cfg.floor_half or current.pos[2] < -0.05
         )

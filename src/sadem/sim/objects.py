@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 from sadem.core.io import atomic_path, cache_dir
 
@@ -82,6 +83,20 @@ class Part:
         )
 
 
+MAX_SYMMETRY_ORDER = 72
+"""The largest order of a turn symmetry about z that is tested."""
+ROUND_ORDER = 24
+"""A shape with a turn symmetry of this order or more is round (a lathe has 24
+sections, a cylinder part 32 facets)."""
+ROUND_SYMMETRY_STEPS = 72
+"""Turns (5 degrees apart) that stand for a round shape's continuous symmetry: the
+distance to the nearest of them overstates the true one by at most
+``r (1 - cos 2.5 deg)``, under 0.1 mm at these sizes."""
+SYMMETRY_TOLERANCE = 0.01
+"""A turned vertex within this share of the shape's horizontal radius of a vertex
+counts as landing on it."""
+
+
 @dataclass(frozen=True)
 class ObjectSpec:
     """An object: convex parts in the canonical frame plus nominal physical properties.
@@ -110,6 +125,30 @@ class ObjectSpec:
     def hull_vertices(self) -> np.ndarray:
         """``(V, 3)`` vertices of the convex hull (computed once per spec)."""
         return np.asarray(self.hull().vertices, dtype=np.float64)
+
+    @cached_property
+    def yaw_symmetries(self) -> np.ndarray:
+        """Turns ``(S,)`` (rad, ``[0, 2 pi)``, starting with 0) about the object's z axis
+        that map its shape onto itself: ``2 pi k / n`` for the largest ``n`` up to
+        :data:`MAX_SYMMETRY_ORDER` under which every vertex of its parts lands within
+        :data:`SYMMETRY_TOLERANCE` of a vertex; a shape of order
+        :data:`ROUND_ORDER` or more (a faceted cylinder or lathe) counts as round and
+        gets :data:`ROUND_SYMMETRY_STEPS` turns. A box has 0 and pi: standing
+        half-turned, it is in the same pose."""
+        vertices = np.concatenate([np.asarray(p.trimesh().vertices) for p in self.parts])
+        radius = float(np.linalg.norm(vertices[:, :2], axis=1).max())
+        tolerance = SYMMETRY_TOLERANCE * max(radius, 1e-3)
+        tree = cKDTree(vertices)
+
+        def maps(angle: float) -> bool:
+            c, s = np.cos(angle), np.sin(angle)
+            turned = vertices @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
+            return bool(tree.query(turned)[0].max() < tolerance)
+
+        order = next((n for n in range(MAX_SYMMETRY_ORDER, 1, -1) if maps(2 * np.pi / n)), 1)
+        if order >= ROUND_ORDER:
+            order = ROUND_SYMMETRY_STEPS
+        return 2 * np.pi * np.arange(order) / order
 
     def scaled(self, scale: float) -> ObjectSpec:
         return ObjectSpec(

@@ -55,6 +55,7 @@ class PrimitiveConfig:
     max_penetration: float = 0.003
     adhesive: bool = False
     relative_strides: bool = False
+    free_across: bool = False
     stride_hold: float = 0.0
     hold_speed: float = 0.01
 
@@ -119,12 +120,16 @@ def execute(
             return PrimitiveResult(blocked=True, substeps=0)
         waypoints = [pre, contact]
         speeds = [cfg.approach_speed]
-    strides = 0 if cfg.relative_strides else cfg.n_strides
-    for _ in range(strides):
-        nxt = waypoints[-1] + cfg.stride * direction
+    if cfg.free_across and scene.cfg.controller != "servo":
+        raise ValueError("free_across needs the servo controller (SceneConfig.controller)")
+    stroke = [waypoints[-1]]
+    for _ in range(0 if cfg.relative_strides else cfg.n_strides):
+        nxt = stroke[-1] + cfg.stride * direction
         nxt[2] = max(nxt[2], floor)
-        waypoints.append(nxt)
-        speeds.append(cfg.push_speed)
+        stroke.append(nxt)
+    if not cfg.free_across:
+        waypoints, speeds = waypoints + stroke[1:], speeds + [cfg.push_speed] * (len(stroke) - 1)
+        stroke = stroke[:1]
 
     # Soft objects refresh the stiffness torque more often than the target moves
     # (under the torque model; compliant contacts need nothing here).
@@ -133,9 +138,17 @@ def execute(
     chunks_per_tick = max(1, cfg.control_substeps * per // chunk)
     peak = 0.0
 
-    def follow(path: np.ndarray) -> None:
+    lead = scene.cfg.servo_damping / scene.cfg.servo_stiffness
+
+    def follow(path: np.ndarray, across: np.ndarray | None = None) -> None:
         nonlocal substeps, peak
         for target in path:
+            if across is not None:
+                # No servo force across the stroke: the target's cross component is the
+                # gripper's own (its damping cancelled by leading it by the velocity),
+                # so an object that turns under the finger carries it along.
+                error = scene.gripper_position() + lead * d.qvel[scene.gripper_qvel] - target
+                target = target + error - (error @ across) * across
             scene.set_gripper_target(target)
             for _ in range(chunks_per_tick):
                 if soft:
@@ -146,16 +159,20 @@ def execute(
             if on_tick is not None:
                 on_tick()
 
-    def hold() -> None:
+    def hold(across: np.ndarray | None = None) -> None:
         # The servo lags its ramp; hold the target until the gripper comes to rest
         # (reached, or blocked by the object) before the next stride starts from it.
+        end = scene.gripper_target()
         for _ in range(int(round(cfg.stride_hold / tick))):
             if np.linalg.norm(d.qvel[scene.gripper_qvel]) < cfg.hold_speed:
                 break
-            follow(np.array([scene.gripper_target()]))
+            follow(np.array([end]), across)
 
     follow(_path(waypoints, speeds, tick))
     hold()
+    if len(stroke) > 1:
+        follow(_path(stroke, [cfg.push_speed] * (len(stroke) - 1), tick), across=direction)
+        hold(across=direction)
     if cfg.relative_strides:
         # Each stride starts where the gripper is, not where the last one aimed: an
         # object that carries the finger along moves the next stride's start with it,

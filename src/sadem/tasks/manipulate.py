@@ -22,9 +22,12 @@ action type as the paper's suggested-pose rule (under Eq. 6) would:
   (z nearly vertical), the nearest panel is used.
 
 Reward (Eq. 7): minus the mean distance between corresponding points of the object
-at its current and its target pose, over a fixed set of surface points. Success: the
-grasp condition holds (z up within ``upright_tol``) and the mean distance is below
-``success_distance`` (3 cm).
+at its current and its target pose, over a fixed set of surface points, taken to the
+nearest of the target's equivalent poses under the shape's turn symmetries about its
+z axis (a box half-turned on its target is on it; a cylinder at any yaw). Success: the
+grasp condition holds (z up within ``upright_tol``) and that distance is below
+``success_distance`` (3 cm). The envs, the success maps and the real pipeline share
+this one definition.
 """
 
 from __future__ import annotations
@@ -167,11 +170,26 @@ def target_from_grid(obj: ObjectSpec, x: float, y: float, theta: float) -> Pose:
     return Pose(np.array([x, y, rest_height(obj, rot_z(theta))]), mat_to_quat(rot_z(theta)))
 
 
-def mean_distance(points: np.ndarray, current: Pose, target: Pose) -> float:
-    """Mean distance between object points ``(M, 3)`` (object frame) at two poses."""
+def mean_distance(
+    points: np.ndarray, current: Pose, target: Pose, symmetries: np.ndarray | None = None
+) -> float:
+    """Mean distance between object points ``(M, 3)`` (object frame) at two poses.
+
+    With ``symmetries`` (turns about the object's z axis that map its shape onto itself,
+    :attr:`~sadem.sim.objects.ObjectSpec.yaw_symmetries`), the distance to the nearest
+    of the target's equivalent poses: a box that stands half-turned on its target is
+    on it."""
     a = points @ current.rot.T + current.pos
-    b = points @ target.rot.T + target.pos
-    return float(np.linalg.norm(a - b, axis=1).mean())
+    if symmetries is None or len(symmetries) <= 1:
+        b = points @ target.rot.T + target.pos
+        return float(np.linalg.norm(a - b, axis=1).mean())
+    c, s = np.cos(symmetries), np.sin(symmetries)
+    turns = np.zeros((len(symmetries), 3, 3))
+    turns[:, 0, 0], turns[:, 0, 1], turns[:, 1, 0], turns[:, 1, 1] = c, -s, s, c
+    turns[:, 2, 2] = 1.0
+    # Equivalent targets: the target's rotation after each turn in the object frame.
+    b = np.einsum("ij,sjk,mk->smi", target.rot, turns, points) + target.pos
+    return float(np.linalg.norm(a[None] - b, axis=2).mean(axis=1).min())
 
 
 def is_success(distance: float, current: Pose, cfg: TaskConfig) -> bool:
