@@ -293,9 +293,7 @@ class ManipulateEnv(BinEnv):
         if self.render_mode == "human":
             self.render()
         return obs, self._info(
-            mean_distance(
-                self._distance_points, self.initial, self.target, self._symmetries
-            ),
+            mean_distance(self._distance_points, self.initial, self.target, self._symmetries),
             blocked=False,
             upright=is_upright(self.initial.quat, self.task.upright_tol),
         )
@@ -318,9 +316,7 @@ class ManipulateEnv(BinEnv):
         self._steps += 1
         self._peak_force = max(self._peak_force, result.peak_force)
         current = self._current_pose()
-        distance = mean_distance(
-            self._distance_points, current, self.target, self._symmetries
-        )
+        distance = mean_distance(self._distance_points, current, self.target, self._symmetries)
         out_of_bounds = bool(
             np.abs(current.pos[:2]).max() > self.scene_cfg.floor_half or current.pos[2] < -0.05
         )
