@@ -9,6 +9,20 @@ direction ``a``:
 2. move in to ``c`` with the low-gain controller (the mocap target moves at
    ``approach_speed``; the soft weld drags the fingers after it);
 3. push ``n_strides`` strides of ``stride`` metres along ``a`` at ``push_speed``;
+   by default along one path fixed in the world from the contact on. Two options
+   change how the stroke is driven (both need the ``servo`` controller's honest force
+   limit to mean anything; ``free_across`` needs the servo itself):
+
+   * ``relative_strides``: each stride starts from where the gripper is when the last
+     one ended (delta control, as HACMan's operational-space controller runs it), so a
+     blocked stride does not wind the controller up and an object that carries the
+     finger moves the next stride's start;
+   * ``free_across``: the controller pushes along ``a`` only; across it the finger is
+     free (its target follows it), so an object that turns under a sticky finger
+     carries it along its arc instead of jamming against a straight path;
+
+   ``stride_hold`` seconds at most are held at the end of the approach and of each
+   stride, until the gripper comes to rest (a servo lags its ramp);
 4. return to the reset pose (teleport; the successive-adhesive variant stays) and let
    the object settle (until it is still, at most ``settle_time``).
 
@@ -68,6 +82,7 @@ class PrimitiveResult:
     blocked: bool
     substeps: int
     peak_force: float = 0.0
+    """The largest total force (N) of the gripper on the object at a control tick."""
 
 
 def _path(points: list[np.ndarray], speeds: list[float], tick: float) -> np.ndarray:

@@ -48,6 +48,28 @@ class SceneConfig:
     Friction combination in MuJoCo takes the larger coefficient unless ``priority`` is
     set, so floor, panels and fingers carry explicit priorities and keep their own.
 
+    The gripper follows its target by ``controller``:
+
+    * ``"weld"`` (default): a mocap body welded softly to the gripper (``weld_solref``:
+      time constant 0.02 s at 0.2 kg, about 500 N/m), with no force limit.
+    * ``"servo"``: a position servo per axis, ``F = k (target - x) - b v`` clamped to
+      ``+-force_limit`` N, with ``k = servo_gain * gripper_mass`` and ``b = 2
+      servo_damping_ratio sqrt(servo_gain) gripper_mass``: the closed loop of an
+      operational-space controller with acceleration gain ``servo_gain`` (1/s^2) on an
+      arm whose apparent mass at the tool is ``gripper_mass``. Candidate constants of a
+      real cell: ``servo_gain`` 300 and damping ratio 1 (HACMan-2023/HACMan,
+      ``bin_env/controller_config/osc_no_ori.json``), ``gripper_mass`` 3.0 kg (the mean
+      eigenvalue, 1.6 / 1.7 / 5.8 kg, of the UR5e twin's translational operational-space
+      inertia at the tool at its home pose, measured on :func:`sadem.real.ur5e.arm_spec`),
+      ``force_limit`` 30 N (below the 40 N at which :class:`sadem.real.robot.Limits`
+      stops the arm).
+
+    The fingers' contact is ``finger_friction`` (sliding), ``finger_torsion`` and
+    ``finger_rolling`` with ``finger_condim`` (3: no torsional friction; 4 or 6: a pad
+    that resists spinning on a face). HACMan and Ungraspable give every gripper geom
+    (3, 0.015, 0.0003); HACMan++ randomizes the sliding friction in [0.4, 0.9]; the
+    default 0.1 is a closed metal finger's slippery side.
+
     ``soft_model`` says how a soft object is soft (:data:`~sadem.sim.stiffness.SOFT_MODELS`,
     see :mod:`sadem.sim.stiffness`): ``"torque"`` (the torque correction of the push
     primitive), ``"contact"`` (compliant finger and panel contacts, compiled in as
