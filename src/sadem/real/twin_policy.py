@@ -131,7 +131,8 @@ class TwinPolicy:
         pose_error: the standard deviations (m, rad) of the pose estimate's error that
             the search allows for (0, 0: it trusts the estimate).
         max_steps: the episode length of the env acted in.
-        n_object_points, n_env_points: the observation's cloud sizes.
+        n_object_points: the observation's object cloud size.
+        n_env_points: the observation's environment cloud size.
         seed: the candidates' and the starts' generator (each episode reseeds it from
             ``seed`` and the episode's count).
         locate_yaws: yaws per stable pose of the first step's global ICP start.

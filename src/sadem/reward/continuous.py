@@ -83,8 +83,10 @@ def success_rate(
 
     Args:
         k_s: stiffness coefficient, ``>= 0``; ``inf`` is allowed and means rigid.
-        s_flip, s_poke: success rates of the flip and poke strategies, in ``[0, 1]``.
-        k_low, k_high: transition thresholds k_l < k_h (finite).
+        s_flip: success rate of the flip strategy, in ``[0, 1]``.
+        s_poke: success rate of the poke strategy, in ``[0, 1]``.
+        k_low: lower transition threshold k_l (finite, below ``k_high``).
+        k_high: upper transition threshold k_h (finite).
         kappa_distance: how ``|k_s - mid|`` inside kappa is measured (see below).
 
     Ambiguity in the printed formula, and the choice made:

@@ -365,7 +365,8 @@ def build_success_map(
     Raises:
         ValueError: metadata differing from an existing file, or ``n_workers < 1``.
         TypeError: an unpicklable ``run_trial`` with workers, or a non-bool outcome.
-        Whatever ``run_trial`` raises, after the cells finished so far are saved.
+        Exception: whatever ``run_trial`` raises, after the cells finished so far are
+            saved.
     """
     if int(n_workers) != n_workers or n_workers < 1:
         raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")

@@ -269,8 +269,9 @@ def probe(
     Args:
         scene: the scene, object at rest, gripper parked; the gripper ends parked and
             the object settled.
-        points, normals: the observed object cloud ``(M, 3)`` and its outward normals,
-            world frame, as observed before the presses.
+        points: the observed object cloud ``(M, 3)``, world frame, as observed before
+            the presses.
+        normals: the cloud's outward unit normals ``(M, 3)``, world frame.
         k_s: the object's stiffness coefficient (N/m, ``inf`` for rigid).
         rng: source of the press points and the sensor noise.
     """

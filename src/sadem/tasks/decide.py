@@ -105,7 +105,8 @@ def high_level_reward(
             :func:`position_distance`.
         collides: whether the planned object intersects P^env, e.g.
             :func:`intersects_environment`; bool.
-        phi1, phi2: weights of the two distances (``>= 0``; the paper gives no values).
+        phi1: weight of the orientation distance (``>= 0``; the paper gives no values).
+        phi2: weight of the position distance (``>= 0``; the paper gives no values).
         r_col: collision penalty, ``<= 0``.
 
     All array arguments broadcast; a ``float`` comes back when all are scalars.
