@@ -9,7 +9,7 @@
 #      at which each run was switched (single: 127 362, cuboid: 94 193 steps);
 #   2. then 0.5 critic + 0.125 actor updates per env step. An update costs 18x an env
 #      step on this CPU, so this makes 3x the env steps in the same time; the A/B that
-#      chose it is in benchmarks/RESULTS_train.md.
+#      chose it is in docs/history.md.
 # Learning rate 3e-4 instead of Table 1's 1e-4: the `cpu` preset's networks are 60x
 # smaller than the paper's, and the runs must make progress within a few hours of CPU.
 #
@@ -18,7 +18,7 @@
 # 2-9 % on validation from 40 k to 190 k steps), 2000 warm-up steps, 0.5 + 0.125 throughout.
 #
 # single-demos, cuboid-demos, train-demos: the recipe chosen by the A/Bs of
-# benchmarks/RESULTS_train.md: the object-centric frame (preset cpu-object) and the
+# docs/history.md: the object-centric frame (preset cpu-object) and the
 # scripted strategies' successful episodes in half of every batch with a behaviour-cloning
 # term (demonstrations built first, 2000 scenes of the set, resumable too).
 #
@@ -79,7 +79,7 @@
 # SET-corrections' RL recipe started from the second student, with both files as its
 # demonstrations (RUNS_DIR/low_SET_imitation). From a student without the scripted
 # proposal and from one that reads it, the RL step lost instead of adding (the latter
-# 0.031 in 55 minutes; benchmarks/RESULTS_train.md), so the shipped agent is the student.
+# 0.031 in 55 minutes; docs/history.md), so the shipped agent is the student.
 #
 #   bash scripts/train_low_level.sh single-imitation-rl|cuboid-imitation-rl|train-imitation-rl
 set -euo pipefail

@@ -1,4 +1,4 @@
-"""The physics check at the README's 40 seeds: the half of the paper's phenomenon that
+"""The physics check at the documented 40 seeds: the half of the paper's phenomenon that
 the simulator reproduces (slow: about 4 minutes on one core)."""
 
 import pytest

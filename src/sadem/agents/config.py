@@ -41,7 +41,7 @@ class AgentConfig:
     between points are below 1, and lambda = 0.1 makes the training-time selection, the
     bootstrap of Eq. 4 and the weights of Eq. 3 uniform over the points (exp(0.1 dq) < 1.1).
     On the synthetic tasks, whose greedy policies are what is scored, both values learn
-    alike (``benchmarks/RESULTS_train.md``), so that test does not decide it.
+    alike (``docs/history.md``), so that test does not decide it.
 
     ``demo_ratio`` / ``bc_weight``: the share of each batch drawn from demonstrations and
     the weight of the actor's behaviour-cloning term on them (both 0 without

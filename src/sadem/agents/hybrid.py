@@ -516,7 +516,7 @@ def _condition(batch: CloudBatch, context: SceneContext | None) -> torch.Tensor:
 # the selection nearly uniform at the returns these tasks have (|q| ~ 1, differences
 # ~ 0.1-1 between points); read as a temperature, as in HACman's code (q / 0.1), it is
 # lambda = 10. On the synthetic task lambda = 10 learns more than twice as much in the
-# same budget (see benchmarks/RESULTS_train.md), so it is the default; the literal value
+# same budget (see docs/history.md), so it is the default; the literal value
 # stays available by name.
 LAMBDA_TABLE1_LITERAL = 0.1
 LAMBDA_INVERSE_TEMPERATURE = 10.0

@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--torch-threads",
         type=positive_int,
         help="torch's intra-op threads, in worker processes too (default: "
-        "$OMP_NUM_THREADS, else 1); the README's figures were measured with 1",
+        "$OMP_NUM_THREADS, else 1); the documented figures were measured with 1",
     )
     subparsers = parser.add_subparsers(dest="command", required=True)
     for name in COMMAND_MODULES:

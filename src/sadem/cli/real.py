@@ -91,7 +91,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         description="--rig sim: the twin's three cameras at their known poses. --rig "
         "kinect: each device's factory intrinsics (pyk4a) with extrinsics measured from a "
         "marker board (--extrinsics: JSON of NAME -> 4x4 world_from_camera, in metres; "
-        "README 'The real robot and its twin' says how to measure them).",
+        "docs/real-robot.md, 'Hardware and calibration', says how to measure them).",
     )
     calibrate.add_argument("--rig", default="sim", choices=("sim", "kinect"), help="cameras")
     calibrate.add_argument("--extrinsics", type=Path, help="board-measured poses (--rig kinect)")

@@ -2,7 +2,7 @@
 
 MuJoCo changes contact resolution between releases (the physics check's rates moved
 between 4.0.1 and 4.1.0), so a figure is only reproducible with the versions it was
-measured with. :data:`MEASURED_WITH` names those of the figures shipped in the README.
+measured with. :data:`MEASURED_WITH` names those of the figures in the documentation.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from importlib import metadata
 PACKAGES = ("sadem", "mujoco", "torch", "stable-baselines3", "gymnasium", "numpy", "scipy")
 
 MEASURED_WITH = {"mujoco": "4.0.1"}
-"""Versions the README's and ``BENCHMARKS.md``'s figures were measured with."""
+"""Versions the figures of ``docs/results.md`` and ``docs/benchmarks.md`` were measured with."""
 
 
 def versions() -> dict[str, str]:

@@ -144,9 +144,9 @@ class RunConfig:
     every ``film_every`` control ticks); ``push``: the arm's primitive
     (:data:`TWIN_PUSH`); ``observe``: the object points the policy gets, ``model`` (the
     object model's visible samples at the ICP pose: the agents were trained on mesh
-    samples, and the fused points cost the shipped agent most of its success, see the
-    README) or ``fused`` (the capture's own points); ``observe_stiffness``: the policy
-    also observes the object's ``softness``, from the presses' estimate of ``k_s``
+    samples, and the fused points cost the shipped agent most of its success, see
+    ``docs/results.md``) or ``fused`` (the capture's own points); ``observe_stiffness``: the
+    policy also observes the object's ``softness``, from the presses' estimate of ``k_s``
     (an agent trained with Manipulate-v0's ``observe_stiffness``).
     """
 

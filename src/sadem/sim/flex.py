@@ -89,8 +89,8 @@ a step, when the object has settled and the gripper is gone, and the vertices th
 success distance.
 
 Cost: the scripted check's soft episodes run about 2 env steps/s, a random policy's
-about 4, against about 190 for the rigid scene (README, *Physics check*; measured with
-two training processes on the two cores).
+about 4, against about 190 for the rigid scene (``docs/results.md``, *The physics check*;
+measured with two training processes on the two cores).
 
 Not covered: the tactile probe (``sadem/Decide-v0``, :mod:`sadem.sim.probing`) models
 its dents itself and is not meant for a flex scene.

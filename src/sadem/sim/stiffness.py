@@ -49,7 +49,7 @@ Soft models (``SceneConfig.soft_model``, one of :data:`SOFT_MODELS`):
   its face centres, and sags under its weight; Euler at 0.5 ms, about 2 env steps/s.
 
 Measured (``sadem check-physics --seeds 40 --soft-model M --json``, the same 40 seeds
-per cell, MuJoCo 4.0.1, README), rigid poke / flip and soft poke / flip:
+per cell, MuJoCo 4.0.1, ``docs/results.md``), rigid poke / flip and soft poke / flip:
 
 * ``torque``: 1.00 / 0.90, 0.62 / 0.40;
 * ``contact``: 1.00 / 0.90, 0.05 / 0.03;
