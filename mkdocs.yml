@@ -2,6 +2,11 @@ site_name: sadem
 site_description: SA-DEM, stiffness-aware dual-stage reinforcement learning for extrinsic dexterity
 docs_dir: docs
 strict: true
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
 theme:
   name: material
   features:
@@ -20,6 +25,8 @@ markdown_extensions:
   - pymdownx.details
 plugins:
   - search
+  - autorefs:
+      resolve_closest: true
   - mkdocstrings:
       default_handler: python
       handlers:
@@ -36,3 +43,36 @@ plugins:
             show_signature_annotations: false
             separate_signature: true
             filters: ["!^_"]
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - The world:
+      - The scene and the step: world/scene.md
+      - The stiffness model: world/stiffness.md
+      - Objects and your own meshes: world/objects.md
+      - The two environments: world/envs.md
+  - Learning:
+      - The agent and its presets: learning/agent.md
+      - Training, resuming, shipping: learning/training.md
+  - The high level: high-level.md
+  - Evaluation:
+      - Evaluation protocol: evaluation.md
+      - Results: results.md
+      - Evaluation grid report: report.md
+      - Experiment history: history.md
+  - The real robot: real-robot.md
+  - Benchmarks: benchmarks.md
+  - API reference:
+      - sadem.core: api/core.md
+      - sadem.sim: api/sim.md
+      - sadem.nets: api/nets.md
+      - sadem.priors: api/priors.md
+      - sadem.tasks: api/tasks.md
+      - sadem.reward: api/reward.md
+      - sadem.envs: api/envs.md
+      - sadem.agents: api/agents.md
+      - sadem.policies: api/policies.md
+      - sadem.evaluation: api/evaluation.md
+      - sadem.pipeline: api/pipeline.md
+      - sadem.real: api/real.md
+      - sadem.training: api/training.md
