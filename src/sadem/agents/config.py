@@ -292,7 +292,7 @@ def _jsonable(value: Any) -> Any:
 def policy_kwargs(config: AgentConfig) -> dict[str, Any]:
     """``policy_kwargs`` for :class:`~sadem.agents.td3.HybridPolicy`: every field of
     ``config`` that the policy takes, JSON-serialisable (SB3 saves them in the zip)."""
-    from sadem.agents.td3 import HybridPolicy
+    from sadem.agents.policy import HybridPolicy
 
     names = _parameters(HybridPolicy)
     return {f.name: _jsonable(getattr(config, f.name)) for f in fields(config) if f.name in names}

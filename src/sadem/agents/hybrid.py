@@ -37,7 +37,7 @@ from torch import nn
 from sadem.core.types import PLANE
 from sadem.nets.heads import ActorHead, QHead
 from sadem.nets.mief import ContextSpec, SceneContext
-from sadem.nets.pointnet2 import Geometry, PointNet2, PointNet2Config
+from sadem.nets.pointnet2 import BACKBONES, Geometry, PointNet2, PointNet2Config
 
 
 @dataclass(frozen=True)
@@ -561,3 +561,22 @@ def select_points(
         uniform = uniform / uniform.sum(-1, keepdim=True)
         probs = (1 - epsilon) * probs + epsilon * uniform
     return torch.multinomial(probs, 1, generator=generator).squeeze(-1)
+
+
+def resolve_backbone(backbone: str | dict | PointNet2Config) -> PointNet2Config:
+    """A backbone by preset name (``"paper"``, ``"cpu"``), as a dict, or as a config."""
+    if isinstance(backbone, PointNet2Config):
+        return backbone
+    if isinstance(backbone, dict):
+        return PointNet2Config.from_dict(backbone)
+    if backbone not in BACKBONES:
+        raise ValueError(f"unknown backbone {backbone!r}; expected one of {sorted(BACKBONES)}")
+    return BACKBONES[backbone]
+
+
+def resolve_spec(spec: dict | ObservationSpec | None) -> ObservationSpec:
+    """An observation contract from its dict (as saved with a model), as is, or the
+    low-level agent's for ``None``."""
+    if spec is None:
+        return LOW_LEVEL_SPEC
+    return spec if isinstance(spec, ObservationSpec) else ObservationSpec.from_dict(spec)

@@ -26,6 +26,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.td3 import TD3
 from torch.nn import functional as F
 
+from sadem.agents.demos import DemonstrationBatches
 from sadem.agents.hybrid import (
     ObservationSpec,
     build_batch,
@@ -33,7 +34,7 @@ from sadem.agents.hybrid import (
     cloud_xyz,
     geometry_parts,
 )
-from sadem.agents.td3 import DemonstrationBatches, record_updates
+from sadem.agents.td3 import record_updates
 from sadem.nets.pointnet2 import PointNet2, PointNet2Config, plan_geometry
 
 
@@ -65,8 +66,9 @@ class ContactTD3(DemonstrationBatches, TD3):
     term, Fujimoto and Gu 2021, without its Q normalisation, as the per-point agent's
     term has none).
 
-    :param demo_ratio: share of every batch drawn from the demonstrations, in [0, 1).
-    :param bc_weight: weight of the behaviour-cloning term, >= 0.
+    Args:
+        demo_ratio: share of every batch drawn from the demonstrations, in [0, 1).
+        bc_weight: weight of the behaviour-cloning term, >= 0.
     """
 
     def __init__(

@@ -17,78 +17,52 @@ logging. What differs from SB3's TD3:
 * the replay buffer (:class:`HybridReplayBuffer`) stores, with every observation, the
   PointNet++ sampling and grouping indices, computed once when the transition is stored,
   so training never runs farthest point sampling.
+
+The policy lives in :mod:`~sadem.agents.policy`, the replay buffer in
+:mod:`~sadem.agents.buffers` and the demonstration batches in :mod:`~sadem.agents.demos`;
+their names are importable from here too (checkpoints name
+``sadem.agents.td3.HybridPolicy`` and ``sadem.agents.td3.HybridReplayBuffer``).
 """
 
 from __future__ import annotations
 
-import copy
 import io
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
-from stable_baselines3.common.buffers import DictReplayBuffer
-from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.td3 import TD3
 from torch.nn import functional as F
 
+from sadem.agents.buffers import HybridReplayBuffer, HybridSamples
+from sadem.agents.demos import DemonstrationBatches, concat_samples
 from sadem.agents.hybrid import (
-    LAMBDA_INVERSE_TEMPERATURE,
-    LOW_LEVEL_SPEC,
-    ActorMap,
     CloudBatch,
-    CloudLayout,
-    CriticMap,
-    ObservationSpec,
-    build_batch,
-    cloud_layout,
-    cloud_xyz,
     expected_q,
-    geometry_parts,
-    select_points,
+    resolve_backbone,
+    resolve_spec,
     selection_probs,
 )
-from sadem.agents.relabel import (
-    FLOW,
-    POINTS,
-    GoalRelabeling,
-    relabel_flow,
-    upright_cosine,
-)
-from sadem.core.geometry import kabsch_batch
-from sadem.envs.manipulate import HINT
+from sadem.agents.policy import SELECTIONS, HybridPolicy
 from sadem.nets.heads import clip_params
-from sadem.nets.pointnet2 import (
-    BACKBONES,
-    Geometry,
-    PointNet2Config,
-    geometry_from_indices,
-    geometry_index_shapes,
-    geometry_indices,
-    plan_geometry,
-)
 
-
-def resolve_backbone(backbone: str | dict | PointNet2Config) -> PointNet2Config:
-    """A backbone by preset name (``"paper"``, ``"cpu"``), as a dict, or as a config."""
-    if isinstance(backbone, PointNet2Config):
-        return backbone
-    if isinstance(backbone, dict):
-        return PointNet2Config.from_dict(backbone)
-    if backbone not in BACKBONES:
-        raise ValueError(f"unknown backbone {backbone!r}; expected one of {sorted(BACKBONES)}")
-    return BACKBONES[backbone]
-
-
-def resolve_spec(spec: dict | ObservationSpec | None) -> ObservationSpec:
-    if spec is None:
-        return LOW_LEVEL_SPEC
-    return spec if isinstance(spec, ObservationSpec) else ObservationSpec.from_dict(spec)
+__all__ = [
+    "BOOTSTRAPS",
+    "SELECTIONS",
+    "DemonstrationBatches",
+    "HybridPolicy",
+    "HybridReplayBuffer",
+    "HybridSamples",
+    "HybridTD3",
+    "concat_samples",
+    "record_updates",
+    "resolve_backbone",
+    "resolve_spec",
+]
 
 
 def _greedy_value(q: th.Tensor, lam: float, mask: th.Tensor | None) -> th.Tensor:
@@ -100,28 +74,6 @@ def _greedy_value(q: th.Tensor, lam: float, mask: th.Tensor | None) -> th.Tensor
 BOOTSTRAPS = {"softmax": expected_q, "greedy": _greedy_value}
 """The next state's value in Eq. 4's target, by name (``HybridTD3(bootstrap=...)``)."""
 
-SELECTIONS = {
-    "q1": lambda q: q[0],
-    "min": lambda q: q.min(dim=0).values,
-    "mean": lambda q: q.mean(dim=0),
-}
-"""The greedy policy's point scores from the twin critics' ``(n_critics, B, M)``, by name
-(:attr:`HybridPolicy.selection`)."""
-
-
-def concat_samples(first: Any, second: Any) -> Any:
-    """Two replay samples of the same NamedTuple type as one batch, ``first``'s rows
-    first (tensors and dicts of tensors concatenated, ``None`` fields kept)."""
-    fields = [
-        None
-        if a is None
-        else {k: th.cat([a[k], b[k]]) for k in a}
-        if isinstance(a, dict)
-        else th.cat([a, b])
-        for a, b in zip(first, second, strict=True)
-    ]
-    return type(first)(*fields)
-
 
 def record_updates(logger: Any, n_updates: int, **values: list[float]) -> None:
     """Log the update count and the mean of each non-empty list as ``train/<name>``."""
@@ -129,517 +81,6 @@ def record_updates(logger: Any, n_updates: int, **values: list[float]) -> None:
     for name, seen in values.items():
         if seen:
             logger.record(f"train/{name}", float(np.mean(seen)))
-
-
-class HybridSamples(NamedTuple):
-    """A replay batch: observations as tensors ``(B, ...)`` plus their geometry indices."""
-
-    observations: dict[str, th.Tensor]
-    geometry: dict[str, th.Tensor]
-    actions: th.Tensor  # (B, 1 + P): point index, parameters
-    next_observations: dict[str, th.Tensor]
-    next_geometry: dict[str, th.Tensor]
-    dones: th.Tensor  # (B, 1), 0 where the episode was only truncated
-    rewards: th.Tensor  # (B, 1): the discounted sum of the window's rewards
-    discounts: th.Tensor  # (B, 1): gamma ** (the window's length), the bootstrap's weight
-
-
-class HybridReplayBuffer(DictReplayBuffer):
-    """SB3's dict replay buffer plus the PointNet++ indices of every observation.
-
-    ``spec`` and ``backbone`` (dicts, as saved with the model) say how the scene is built
-    and sampled. Clouds are stored as float16, indices as uint8 (scenes of <= 256 points),
-    int16 (<= 32768) or int32: about 9 kB a transition at 128 + 128 points, against
-    18.5 kB with float32 clouds and int16 indices.
-
-    With ``n_step`` > 1 a sample is an n-step window (as in DQfD and Rainbow): from the
-    drawn transition on, up to ``n_step`` transitions of the same episode, ending early at
-    the episode's end or at the newest transition stored; its reward is their
-    ``gamma``-discounted sum, its next observation and termination the window's last,
-    its discount ``gamma ** length``. Transitions are stored one by one, so the buffer's
-    files do not depend on ``n_step``.
-
-    With ``relabel_ratio`` > 0 (one-step targets only), that fraction of the drawn
-    transitions whose episode later reaches an upright state gets such a state's pose as
-    its goal, with the reward and termination recomputed (:mod:`sadem.agents.relabel`);
-    again at sample time, so the files do not depend on it either.
-    """
-
-    def __init__(
-        self,
-        buffer_size: int,
-        observation_space: spaces.Dict,
-        action_space: spaces.Space,
-        device: th.device | str = "auto",
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
-        spec: dict | None = None,
-        backbone: dict | str = "cpu",
-        n_step: int = 1,
-        gamma: float = 0.99,
-        relabel_ratio: float = 0.0,
-    ) -> None:
-        if n_step < 1:
-            raise ValueError(f"n_step must be >= 1, got {n_step}")
-        relabeling = GoalRelabeling(relabel_ratio) if relabel_ratio != 0.0 else None
-        if relabeling is not None:
-            if n_step != 1:
-                raise ValueError(f"goal relabelling needs one-step targets, not n_step {n_step}")
-            missing = {POINTS, FLOW} - set(observation_space.spaces)
-            if missing:
-                raise ValueError(
-                    f"goal relabelling needs the observation keys {sorted(missing)} "
-                    "(Manipulate-v0's); this observation has none of them"
-                )
-            if HINT in observation_space.spaces:
-                raise ValueError(
-                    f"goal relabelling would leave the {HINT!r} observation at the old goal; "
-                    "train a hint preset without it"
-                )
-        super().__init__(
-            buffer_size,
-            observation_space,
-            action_space,
-            device,
-            n_envs=n_envs,
-            optimize_memory_usage=optimize_memory_usage,
-            handle_timeout_termination=handle_timeout_termination,
-        )
-        self.layout = cloud_layout(resolve_spec(spec), observation_space)
-        self.backbone = resolve_backbone(backbone)
-        self.n_step = int(n_step)
-        self.gamma = float(gamma)
-        self.relabeling = relabeling
-        # Clouds (positions, per-point features, labels) in float16: about 0.25 mm at
-        # 0.5 m and 5e-4 on a unit normal, far below what the agents resolve, for half
-        # the memory of the largest arrays (the buffer is pickled at every checkpoint).
-        # np.zeros does not touch the float32 arrays SB3 allocated, so they cost nothing.
-        cloud_keys = {
-            key
-            for c in self.layout.spec.clouds
-            for key in (c.points, *c.features, *([c.label] if c.label else []))
-        }
-        for store in (self.observations, self.next_observations):
-            for key in cloud_keys:
-                store[key] = np.zeros(store[key].shape, np.float16)
-        n = self.layout.n_points
-        dtype = np.uint8 if n <= 2**8 else np.int16 if n <= 2**15 else np.int32
-        shapes = geometry_index_shapes(self.layout.n_points, self.backbone)
-        self.geometry = {
-            k: np.zeros((self.buffer_size, self.n_envs, *s), dtype) for k, s in shapes.items()
-        }
-        self.next_geometry = {k: np.zeros_like(v) for k, v in self.geometry.items()}
-
-    def _indices(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Geometry indices of a batch of observations ``(n_envs, ...)``, memoised.
-
-        A step's next observation is the following step's observation (unless an env
-        reset), and the agent plans the observation it acts on before it is stored: with
-        the two latest results kept, each observation is planned once instead of three
-        times (act, store as ``obs``, store as ``next_obs``).
-        """
-        xyz = np.concatenate([obs[c.points] for c in self.layout.spec.clouds], axis=1)
-        cache: list[tuple[np.ndarray, dict[str, np.ndarray]]] = getattr(self, "_plans", [])
-        for key, value in cache:
-            if key.shape == xyz.shape and np.array_equal(key, xyz):
-                return value
-        clouds = {c.points: th.as_tensor(obs[c.points]) for c in self.layout.spec.clouds}
-        xyz_seen = cloud_xyz(clouds, self.layout)
-        geometry = plan_geometry(xyz_seen, self.backbone, geometry_parts(self.layout))
-        value = {k: v.numpy() for k, v in geometry_indices(geometry).items()}
-        self._plans = [*cache[-1:], (xyz.copy(), value)]
-        return value
-
-    def planned(self, obs: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
-        """:meth:`_indices` as tensors on the buffer's device (for acting)."""
-        return {k: th.as_tensor(v, device=self.device) for k, v in self._indices(obs).items()}
-
-    def add(  # type: ignore[override]
-        self,
-        obs: dict[str, np.ndarray],
-        next_obs: dict[str, np.ndarray],
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        for store, o in ((self.geometry, obs), (self.next_geometry, next_obs)):
-            for key, value in self._indices(o).items():
-                store[key][self.pos] = value
-        super().add(obs, next_obs, action, reward, done, infos)
-
-    # -- compact files ---------------------------------------------------------------
-
-    def _stores(self) -> dict[str, dict[str, np.ndarray]]:
-        return {
-            "obs": self.observations,
-            "next_obs": self.next_observations,
-            "geometry": self.geometry,
-            "next_geometry": self.next_geometry,
-            "": {
-                "actions": self.actions,
-                "rewards": self.rewards,
-                "dones": self.dones,
-                "timeouts": self.timeouts,
-            },
-        }
-
-    def save_npz(self, path: str | Path) -> None:
-        """Write the filled part of the buffer (not the preallocated rest) to ``path``.
-
-        A pickled SB3 buffer holds all ``buffer_size`` slots however few are filled
-        (886 MB at 100 k slots); this file grows with the transitions stored.
-        """
-        filled = self.buffer_size if self.full else self.pos
-        arrays = {
-            f"{group}/{key}": value[:filled]
-            for group, store in self._stores().items()
-            for key, value in store.items()
-        }
-        meta = np.array([self.pos, int(self.full), self.buffer_size, self.n_envs], np.int64)
-        with open(path, "wb") as f:
-            np.savez(f, __meta__=meta, **arrays)
-
-    def load_npz(self, path: str | Path) -> None:
-        """Fill the buffer from :meth:`save_npz`'s file; a mismatch raises ValueError."""
-        with np.load(path) as data:
-            pos, full, size, n_envs = (int(v) for v in data["__meta__"])
-            if (size, n_envs) != (self.buffer_size, self.n_envs):
-                raise ValueError(
-                    f"replay buffer {path} has {size} slots x {n_envs} envs, this one "
-                    f"{self.buffer_size} x {self.n_envs}"
-                )
-            filled = size if full else pos
-            for group, store in self._stores().items():
-                for key, value in store.items():
-                    name = f"{group}/{key}"
-                    if name not in data.files:
-                        raise ValueError(f"replay buffer {path} has no array {name!r}")
-                    saved = data[name]
-                    if saved.shape[1:] != value.shape[1:] or saved.shape[0] != filled:
-                        raise ValueError(
-                            f"replay buffer {path}: array {name!r} has shape {saved.shape}, "
-                            f"expected ({filled}, *{value.shape[1:]})"
-                        )
-                    value[:filled] = saved
-        self.pos, self.full = pos, bool(full)
-
-    def _get_samples(  # type: ignore[override]
-        self, batch_inds: np.ndarray, env: Any = None
-    ) -> HybridSamples:
-        env_inds = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        last, rewards, discounts = self._windows(batch_inds, env_inds)
-        obs = {k: v[batch_inds, env_inds] for k, v in self.observations.items()}
-        next_obs = {k: v[last, env_inds] for k, v in self.next_observations.items()}
-        dones = self.dones[last, env_inds] * (1 - self.timeouts[last, env_inds])
-        if self.relabeling is not None:
-            self._relabel(batch_inds, env_inds, obs, next_obs, rewards, dones)
-
-        def take_int(arrays: dict[str, np.ndarray], rows: np.ndarray) -> dict[str, th.Tensor]:
-            return {
-                k: th.as_tensor(v[rows, env_inds].astype(np.int64), device=self.device)
-                for k, v in arrays.items()
-            }
-
-        return HybridSamples(
-            observations={k: self.to_torch(v) for k, v in obs.items()},
-            geometry=take_int(self.geometry, batch_inds),
-            actions=self.to_torch(self.actions[batch_inds, env_inds]),
-            next_observations={k: self.to_torch(v) for k, v in next_obs.items()},
-            next_geometry=take_int(self.next_geometry, last),
-            dones=self.to_torch(dones).reshape(-1, 1),
-            rewards=self.to_torch(rewards.reshape(-1, 1)),
-            discounts=self.to_torch(discounts.reshape(-1, 1)),
-        )
-
-    def _stored_after(self, batch_inds: np.ndarray) -> np.ndarray:
-        """How many transitions from each drawn one up to the newest (consecutive in time)."""
-        if self.full:
-            stored = (self.pos - batch_inds) % self.buffer_size
-            stored[stored == 0] = self.buffer_size
-            return stored
-        return self.pos - batch_inds
-
-    def _episode_rows(
-        self, batch_inds: np.ndarray, env_inds: np.ndarray, horizon: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The rows of each drawn transition and of the ``horizon - 1`` after it, and
-        whether each is still of its episode (stored, and no earlier one ended it)."""
-        stored = self._stored_after(batch_inds)
-        rows = (batch_inds[:, None] + np.arange(horizon)) % self.buffer_size
-        reached = np.zeros(rows.shape, bool)
-        live = np.ones(len(batch_inds), bool)
-        for k in range(horizon):
-            live &= k < stored
-            reached[:, k] = live
-            live &= self.dones[rows[:, k], env_inds] == 0  # the episode ended here
-        return rows, reached
-
-    def _windows(
-        self, batch_inds: np.ndarray, env_inds: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Each sample's n-step window (class docstring): the index of its last
-        transition, its discounted reward sum and ``gamma ** length``."""
-        rows, reached = self._episode_rows(batch_inds, env_inds, self.n_step)
-        length = reached.sum(axis=1)  # >= 1: the drawn transition itself
-        last = rows[np.arange(len(rows)), length - 1]
-        gammas = (self.gamma ** np.arange(self.n_step)).astype(np.float32)
-        rewards = np.where(reached, self.rewards[rows, env_inds[:, None]], 0.0) @ gammas
-        discounts = (self.gamma**length).astype(np.float32)
-        return last, rewards.astype(np.float32), discounts
-
-    def _relabel(
-        self,
-        batch_inds: np.ndarray,
-        env_inds: np.ndarray,
-        obs: dict[str, np.ndarray],
-        next_obs: dict[str, np.ndarray],
-        rewards: np.ndarray,
-        dones: np.ndarray,
-    ) -> None:
-        """Give ``relabeling.ratio`` of the drawn transitions, in place, the goal of an
-        upright state later in their episode (:mod:`sadem.agents.relabel`)."""
-        cfg = self.relabeling
-        assert cfg is not None
-        n = len(batch_inds)
-        rows, reached = self._episode_rows(batch_inds, env_inds, cfg.horizon)
-        envs = np.broadcast_to(env_inds[:, None], rows.shape)
-        r, e = rows[reached], envs[reached]
-        # A rigid map is fixed by a few points: fit it to every k-th of each cloud.
-        stride = max(1, self.next_observations[POINTS].shape[2] // cfg.fit_points)
-        points = self.next_observations[POINTS][r, e, ::stride].astype(np.float32)
-        rot, shift = kabsch_batch(points, points + self.next_observations[FLOW][r, e, ::stride])
-        left_bin = (
-            (self.dones[r, e] == 1)
-            & (self.timeouts[r, e] == 0)
-            & (self.rewards[r, e] <= -cfg.success_distance)
-        )
-        goal = np.zeros(rows.shape, bool)
-        goal[reached] = (upright_cosine(rot) >= np.cos(cfg.upright_tol)) & ~left_bin
-        chosen = np.where(goal, np.random.random(rows.shape), -1.0).argmax(axis=1)
-        picked = np.flatnonzero(goal.any(axis=1) & (np.random.random(n) < cfg.ratio))
-        if not len(picked):
-            return
-        # Row-major order of the reached states: sample i's k-th is at offsets[i] + k.
-        offsets = np.cumsum(reached.sum(axis=1)) - reached.sum(axis=1)
-        at = offsets[picked] + chosen[picked]
-        goal_rot, goal_shift = rot[at], shift[at]
-        for store in (obs, next_obs):
-            store[FLOW] = store[FLOW].astype(np.float32)
-            store[FLOW][picked] = relabel_flow(
-                store[POINTS][picked], store[FLOW][picked], goal_rot, goal_shift
-            )
-        distance = np.linalg.norm(next_obs[FLOW][picked], axis=-1).mean(axis=-1)
-        upright = upright_cosine(rot[offsets[picked]]) >= np.cos(cfg.upright_tol)
-        rewards[picked] = -distance
-        dones[picked] = upright & (distance < cfg.success_distance)
-
-
-class HybridPolicy(BasePolicy):
-    """Per-point actor and twin-critic maps with their target copies.
-
-    :param backbone: PointNet++ size, by name (``"paper"``, ``"cpu"``) or as a dict.
-    :param spec: the observation contract (:class:`~sadem.agents.hybrid.ObservationSpec`
-        or its dict); default: the low-level agent's.
-    :param actor_hidden: widths of the per-point actor MLP.
-    :param critic_hidden: widths of each per-point Q MLP.
-    :param param_kind: ``"unit"`` (a unit vector, e.g. a push direction) or ``"tanh"``
-        (each parameter in [-1, 1]).
-    :param softmax_lambda: lambda of the point-selection softmax(lambda q) (see
-        :class:`~sadem.agents.config.AgentConfig` for the choice of default).
-    :param condition_actor: also feed the condition keys to the actor head (the paper feeds
-        them to the critic only).
-    """
-
-    actor: ActorMap
-    critic: CriticMap
-    selection: str = "q1"
-    """How the greedy policy (``deterministic=True``) scores the points: ``q1`` (the first
-    critic, the paper's), ``min`` (the min of the twin critics, Eq. 4's pessimism) or
-    ``mean``. An evaluation setting (``sadem eval low --selection``), not saved; training
-    draws from softmax(lambda Q1) whatever it is."""
-
-    def __init__(
-        self,
-        observation_space: spaces.Dict,
-        action_space: spaces.Box,
-        lr_schedule: Schedule,
-        backbone: str | dict = "cpu",
-        spec: dict | None = None,
-        actor_hidden: tuple[int, ...] = (64, 64),
-        critic_hidden: tuple[int, ...] = (64, 64),
-        param_kind: str = "unit",
-        n_critics: int = 2,
-        softmax_lambda: float = LAMBDA_INVERSE_TEMPERATURE,
-        condition_actor: bool = False,
-        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
-        optimizer_kwargs: dict[str, Any] | None = None,
-    ) -> None:
-        super().__init__(
-            observation_space,
-            action_space,
-            optimizer_class=optimizer_class,
-            optimizer_kwargs=optimizer_kwargs,
-            squash_output=False,
-        )
-        self.backbone_config = resolve_backbone(backbone)
-        self.spec = resolve_spec(spec)
-        self.layout: CloudLayout = cloud_layout(self.spec, observation_space)
-        if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
-            raise ValueError(f"the action space must be a 1-d Box, got {action_space}")
-        self.param_dim = action_space.shape[0] - 1
-        if self.param_dim < 1:
-            raise ValueError(f"the action needs a point index and >= 1 parameter: {action_space}")
-        n_sel = self.layout.n_selectable
-        masked = self.spec.select_mask is not None or self.spec.select_label is not None
-        # With a mask only some points may be chosen, and the action space covers those.
-        top = action_space.high[0]
-        if action_space.low[0] != 0 or top > n_sel - 1 or (not masked and top < n_sel - 1):
-            raise ValueError(
-                f"action[0] is a point index and must range over [0, {n_sel - 1}], "
-                f"got [{action_space.low[0]}, {action_space.high[0]}]"
-            )
-        self.actor_hidden = tuple(actor_hidden)
-        self.critic_hidden = tuple(critic_hidden)
-        self.param_kind = param_kind
-        self.n_critics = n_critics
-        self.softmax_lambda = softmax_lambda
-        self.condition_actor = condition_actor
-        self._build(lr_schedule)
-
-    def _build(self, lr_schedule: Schedule) -> None:
-        self.actor = ActorMap(
-            self.layout,
-            self.backbone_config,
-            self.param_dim,
-            self.actor_hidden,
-            self.param_kind,
-            self.condition_actor,
-        )
-        self.critic = CriticMap(
-            self.layout, self.backbone_config, self.param_dim, self.critic_hidden, self.n_critics
-        )
-        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
-        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor.optimizer = self.optimizer_class(
-            self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
-        )
-        self.critic.optimizer = self.optimizer_class(
-            self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
-        )
-        self.actor_target.train(False)
-        self.critic_target.train(False)
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            backbone=asdict(self.backbone_config),
-            spec=asdict(self.spec),
-            actor_hidden=self.actor_hidden,
-            critic_hidden=self.critic_hidden,
-            param_kind=self.param_kind,
-            n_critics=self.n_critics,
-            softmax_lambda=self.softmax_lambda,
-            condition_actor=self.condition_actor,
-            optimizer_class=self.optimizer_class,
-            optimizer_kwargs=self.optimizer_kwargs,
-            lr_schedule=self._dummy_schedule,
-        )
-        return data
-
-    def set_training_mode(self, mode: bool) -> None:
-        self.actor.train(mode)
-        self.critic.train(mode)
-        self.training = mode
-
-    def batch(
-        self, obs: dict[str, th.Tensor], indices: dict[str, th.Tensor] | None = None
-    ) -> CloudBatch:
-        """The :class:`CloudBatch` of observations (geometry planned if not given)."""
-        xyz = cloud_xyz(obs, self.layout)
-        geometry: Geometry = (
-            plan_geometry(xyz, self.backbone_config, geometry_parts(self.layout))
-            if indices is None
-            else geometry_from_indices(xyz, indices)
-        )
-        return build_batch(obs, self.layout, geometry)
-
-    def point_scores(self, batch: CloudBatch) -> tuple[th.Tensor, th.Tensor]:
-        """Actor and critic maps: parameters ``(B, M, P)`` and Q1 ``(B, M)`` of every
-        selectable point (the critic score map of Fig. 9)."""
-        params = self.actor(batch)
-        return params, self.critic(batch, params, n=1)[0]
-
-    def act(
-        self,
-        batch: CloudBatch,
-        deterministic: bool,
-        epsilon: float = 0.0,
-        noise_std: float = 0.0,
-    ) -> th.Tensor:
-        """Actions ``(B, 1 + P)``: chosen point index (as a float) and its parameters."""
-        if deterministic and self.selection != "q1":
-            params = self.actor(batch)
-            q = SELECTIONS[self.selection](self.critic(batch, params))
-        else:
-            params, q = self.point_scores(batch)
-        idx = select_points(q, self.softmax_lambda, batch.mask, deterministic, epsilon)
-        chosen = params[th.arange(params.shape[0], device=params.device), idx]
-        if noise_std > 0:
-            chosen = clip_params(chosen + noise_std * th.randn_like(chosen), self.param_kind)
-        return th.cat([idx.to(chosen.dtype).unsqueeze(-1), chosen], dim=-1)
-
-    def random_action(self, batch: CloudBatch) -> th.Tensor:
-        """Uniform actions ``(B, 1 + P)`` for the warm-up steps: a uniform selectable point,
-        parameters uniform on the sphere (``unit``) or in the box (``tanh``)."""
-        b, m = batch.xyz.shape[0], self.layout.n_selectable
-        weights = th.ones(b, m) if batch.mask is None else batch.mask.float().cpu()
-        idx = th.multinomial(weights, 1).to(batch.xyz.device)
-        if self.param_kind == "unit":
-            params = clip_params(th.randn(b, self.param_dim), "unit")
-        else:
-            params = 2 * th.rand(b, self.param_dim) - 1
-        return th.cat([idx.to(params.dtype).cpu(), params], dim=-1).to(batch.xyz.device)
-
-    def forward(self, obs: dict[str, th.Tensor], deterministic: bool = False) -> th.Tensor:
-        return self._predict(obs, deterministic)
-
-    def _predict(  # type: ignore[override]
-        self, observation: dict[str, th.Tensor], deterministic: bool = False
-    ) -> th.Tensor:
-        return self.act(self.batch(observation), deterministic)
-
-
-class DemonstrationBatches:
-    """What both TD3 agents share of demonstrations: while :meth:`set_demonstrations`
-    holds a buffer, ``demo_ratio`` of every batch comes from it (first in the batch).
-    Mixed in before SB3's TD3; the buffer is not saved with the model (a resumed run
-    loads its demonstration file again)."""
-
-    demo_ratio: float
-    demo_buffer: DictReplayBuffer | None
-    replay_buffer: Any
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "demo_buffer"]  # type: ignore[misc]
-
-    def set_demonstrations(self, buffer: DictReplayBuffer) -> None:
-        """Draw ``demo_ratio`` of every batch from ``buffer`` (filled, one env)."""
-        if buffer.size() == 0:
-            raise ValueError("the demonstration buffer is empty")
-        self.demo_buffer = buffer
-
-    def _sample(self, batch_size: int) -> tuple[Any, int]:
-        """A batch of demonstration and online samples (the demonstrations first) and
-        the demonstrations' count."""
-        n_demo = 0
-        if self.demo_buffer is not None and self.demo_ratio > 0.0:
-            n_demo = round(batch_size * self.demo_ratio)
-        online = self.replay_buffer.sample(batch_size - n_demo)
-        if n_demo == 0:
-            return online, 0
-        return concat_samples(self.demo_buffer.sample(n_demo), online), n_demo  # type: ignore[union-attr]
 
 
 class HybridTD3(DemonstrationBatches, TD3):
@@ -650,31 +91,32 @@ class HybridTD3(DemonstrationBatches, TD3):
     ``critic_updates_per_step``, and the actor (with the target networks) is updated every
     ``critic_updates_per_step / actor_updates_per_step`` critic updates.
 
-    :param epsilon: probability of a uniform point instead of the softmax draw.
-    :param exploration_noise: std of the Gaussian noise on the chosen point's parameters.
-    :param demo_ratio: share of every batch drawn from the demonstration buffer
-        (:meth:`set_demonstrations`; 0.5 is RLPD's symmetric sampling), while it holds any.
-    :param bootstrap: the next state's value in Eq. 4's target: ``"softmax"`` (the
-        expectation under the selection softmax, the paper's) or ``"greedy"`` (the best
-        point's, as the greedy evaluation policy acts).
-    :param bc_weight: weight of a behaviour-cloning term on the actor for the
-        demonstration samples: ``1 - cos`` between the actor's parameters at the
-        demonstrated point and the demonstrated parameters (unit push directions), or
-        their mean squared error (bounded ``tanh`` parameters: the high level's pose
-        and type).
-    :param margin_weight: weight of a large-margin term on the critics for the
-        demonstration samples (DQfD, Hester et al. 2018, Eq. 2, per point): the
-        demonstrated point must score ``margin`` above every point farther than
-        ``margin_radius`` from it (each at the actor's parameters). It teaches the critic
-        to rank, which the Bellman error at the taken point alone does not.
-    :param margin: that margin, in the units of Q (the reward's: metres of distance).
-    :param margin_radius: points this close to the demonstrated one (m, in the
-        observation's frame) are not pushed below it.
-    :param n_step: length of the return windows of Eq. 4's target (1: the paper's
-        one-step target; see :class:`HybridReplayBuffer`).
-    :param goal_relabel: fraction of the online transitions drawn for an update that
-        get a later upright state of their episode as the goal (0: none, the paper's;
-        see :mod:`sadem.agents.relabel`). Demonstrations keep their goals.
+    Args:
+        epsilon: probability of a uniform point instead of the softmax draw.
+        exploration_noise: std of the Gaussian noise on the chosen point's parameters.
+        demo_ratio: share of every batch drawn from the demonstration buffer
+            (:meth:`set_demonstrations`; 0.5 is RLPD's symmetric sampling), while it holds any.
+        bootstrap: the next state's value in Eq. 4's target: ``"softmax"`` (the
+            expectation under the selection softmax, the paper's) or ``"greedy"`` (the best
+            point's, as the greedy evaluation policy acts).
+        bc_weight: weight of a behaviour-cloning term on the actor for the
+            demonstration samples: ``1 - cos`` between the actor's parameters at the
+            demonstrated point and the demonstrated parameters (unit push directions), or
+            their mean squared error (bounded ``tanh`` parameters: the high level's pose
+            and type).
+        margin_weight: weight of a large-margin term on the critics for the
+            demonstration samples (DQfD, Hester et al. 2018, Eq. 2, per point): the
+            demonstrated point must score ``margin`` above every point farther than
+            ``margin_radius`` from it (each at the actor's parameters). It teaches the critic
+            to rank, which the Bellman error at the taken point alone does not.
+        margin: that margin, in the units of Q (the reward's: metres of distance).
+        margin_radius: points this close to the demonstrated one (m, in the
+            observation's frame) are not pushed below it.
+        n_step: length of the return windows of Eq. 4's target (1: the paper's
+            one-step target; see :class:`HybridReplayBuffer`).
+        goal_relabel: fraction of the online transitions drawn for an update that
+            get a later upright state of their episode as the goal (0: none, the paper's;
+            see :mod:`sadem.agents.relabel`). Demonstrations keep their goals.
     """
 
     policy_aliases = {"HybridPolicy": HybridPolicy}  # noqa: RUF012 (SB3's class attribute)

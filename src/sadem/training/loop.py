@@ -98,7 +98,7 @@ def demonstration_buffer(model: Any, paths: list[Path], run: RunConfig, agent: A
 
         kind, kwargs = DictReplayBuffer, {}
     else:
-        from sadem.agents.td3 import HybridReplayBuffer
+        from sadem.agents.buffers import HybridReplayBuffer
 
         # Demonstrations keep their goals: the BC and margin terms rank their actions.
         kind, kwargs = HybridReplayBuffer, {**model.replay_buffer_kwargs, "relabel_ratio": 0.0}
