@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 
 def _int_at_least(text: str, low: int, what: str) -> int:
@@ -45,3 +46,16 @@ def stiffness_coefficient(text: str) -> float:
         raise argparse.ArgumentTypeError(
             f"stiffness k_s must be > 0 N/m (inf for rigid), got {text!r}"
         ) from exc
+
+
+def open_rerun(path: Path | None, policy: object = None) -> object:
+    """The Rerun recording of ``--rerun PATH`` (None without the flag); a ValueError that
+    says how to install the ``viz`` extra when ``rerun-sdk`` is missing."""
+    if path is None:
+        return None
+    from sadem.evaluation.rerun_log import RerunLog
+
+    try:
+        return RerunLog(path, policy)
+    except ImportError as exc:
+        raise ValueError(str(exc)) from None

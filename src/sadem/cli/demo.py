@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sadem.cli.args import non_negative_int, positive_int
+from sadem.cli.args import non_negative_int, open_rerun, positive_int
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -54,6 +54,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "(--stiffness and --action-type as given)",
     )
     demo.add_argument("--out", type=Path, default=Path("demo_out"), help="folder of the outputs")
+    demo.add_argument(
+        "--rerun",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="also log every step to a Rerun recording FILE.rrd (the viz extra)",
+    )
     demo.set_defaults(func=_demo)
 
 
@@ -121,7 +128,14 @@ def _demo(args: argparse.Namespace) -> int:
         )
         high = checkpoint_policy(decider.model)
         print(f"high level: checkpoint {high_path}")
-    rows, no_video = run_demo(policy, args.out, cfg, high, decide)
+    recording = open_rerun(args.rerun)
+    try:
+        rows, no_video = run_demo(policy, args.out, cfg, high, decide, recording)
+    finally:
+        if recording is not None:
+            recording.close()
     print(format_rows(rows))
     print(f"no video: {no_video}" if no_video else f"videos in {args.out}/")
+    if recording is not None:
+        print(f"recording: {recording.path}")
     return 0

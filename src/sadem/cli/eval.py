@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from sadem.cli.args import non_negative_int, positive_int
+from sadem.cli.args import non_negative_int, open_rerun, positive_int
 
 SCENE_FLAGS = ("objects", "stiffness", "action_type", "layout")
 SEARCHES = ("lookahead", "twin")
@@ -55,7 +55,18 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--video", type=Path, default=None, metavar="DIR", help="film episodes into DIR"
     )
     low.add_argument(
-        "--video-episodes", type=positive_int, default=4, help="how many episodes --video films"
+        "--video-episodes",
+        type=positive_int,
+        default=4,
+        help="how many episodes --video films and --rerun records",
+    )
+    low.add_argument(
+        "--rerun",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="record the first episodes in a Rerun recording FILE.rrd (the viz extra): "
+        "clouds, critic scores, the chosen point and push, the target, the gripper's path",
     )
     low.add_argument(
         "--clouds",
@@ -262,6 +273,7 @@ def _eval_low(args: argparse.Namespace) -> int:
     if args.baseline == "twin":
         policy = _twin_policy(env, args)
     twin = None
+    recording = open_rerun(args.rerun)
     try:
         if args.clouds != "mesh":
             from sadem.cli.real import require_twin
@@ -274,7 +286,12 @@ def _eval_low(args: argparse.Namespace) -> int:
         result = evaluate(policy, env, args.episodes, args.seed, progress=not args.json)
         if args.video is not None:
             films = _film(env, policy, args, min(args.video_episodes, args.episodes))
+        if recording is not None:
+            for i in range(min(args.video_episodes, args.episodes)):
+                recording.record(env, policy, args.seed + i, i)
     finally:
+        if recording is not None:
+            recording.close()
         if twin is not None:
             twin.close()
         if args.baseline == "twin":
@@ -298,6 +315,8 @@ def _eval_low(args: argparse.Namespace) -> int:
             print(f"written: {args.out}")
         if args.video is not None:
             print(f"videos: {', '.join(films)}")
+        if recording is not None:
+            print(f"recording: {recording.path}")
     return 0
 
 

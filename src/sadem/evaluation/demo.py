@@ -21,6 +21,7 @@ import numpy as np
 
 from sadem.core.io import atomic_path
 from sadem.core.types import ACTION_TYPES, STIFFNESS_KINDS, check_choice
+from sadem.evaluation.rerun_log import RerunLog
 from sadem.evaluation.rollout import EpisodeResult, run_episode
 from sadem.evaluation.video import EpisodeRecorder, VideoConfig
 from sadem.pipeline.episode import run_pipeline_episode
@@ -90,8 +91,11 @@ def run_demo(
     cfg: DemoConfig = DemoConfig(),
     high: Policy | None = None,
     decide: gym.Env | None = None,
+    rerun: RerunLog | None = None,
 ) -> tuple[list[EpisodeRow], str | None]:
     """Run the demo; returns the rows and, when no video could be made, why.
+
+    With ``rerun`` every low-level step is also logged to that Rerun recording.
 
     With a high-level policy ``high`` (acting on ``decide``, Decide-v0 in its action
     units) each episode is the whole system: the presses, the decision, then ``policy``
@@ -119,6 +123,9 @@ def run_demo(
             no_video = str(exc)
         for i in range(cfg.episodes):
             maps: list[str] = []
+            if rerun is not None:
+                rerun.episode(i)
+                rerun.policy = policy
 
             def critic(step, obs, action, info, i: int = i, maps: list[str] = maps) -> None:
                 if step == 0 and hasattr(policy, "point_scores"):
@@ -132,6 +139,8 @@ def run_demo(
             def execute(low, seed, reset, on_action=None, i=i, videos=videos, results=results):
                 def both(*args, critic=critic) -> None:
                     critic(*args)
+                    if rerun is not None:
+                        rerun.on_action(*args)
                     if on_action is not None:
                         on_action(*args)
 
@@ -141,6 +150,8 @@ def run_demo(
                     result, path = recorder.record(low, seed, reset, out_dir / f"episode_{i}", both)
                     videos.append(str(path))
                 results.append(result)
+                if rerun is not None:
+                    rerun.end(result)
                 return result
 
             decision = None
