@@ -19,15 +19,16 @@ from sadem.real.robot import (
     Robot,
     RobotConnectionError,
     RobotError,
+    SimRobot,
     UnreachableError,
+    URRobot,
     Waypoint,
+    bin_world,
     check_waypoints,
     contact_mode,
     plan_push,
 )
-from sadem.real.sim_robot import SimRobot, bin_world
 from sadem.real.ur5e import HOME_JOINTS, arm_spec, dh_flange
-from sadem.real.ur_robot import URRobot
 from sadem.sim.objects import get_object
 from sadem.sim.primitive import PrimitiveConfig
 

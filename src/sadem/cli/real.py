@@ -161,9 +161,8 @@ def _cell(args: argparse.Namespace, obj):
     import numpy as np
 
     from sadem.real.cameras import AzureKinectRig, Calibration
-    from sadem.real.robot import TWIN_BASE
+    from sadem.real.robot import TWIN_BASE, URRobot
     from sadem.real.run import HardwareCell, TwinCell
-    from sadem.real.ur_robot import URRobot
     from sadem.sim.scene import SceneConfig, sample_layout
 
     if args.robot == "ur" and not args.host:

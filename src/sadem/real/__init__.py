@@ -3,11 +3,9 @@
 sensor's noise), fusion, segmentation and ICP tracking on Open3D
 (:mod:`~sadem.real.perception`), a global start for ICP and pose comparisons up to an
 object's symmetries (:mod:`~sadem.real.localization`), a point-cloud source for the envs
-(:mod:`~sadem.real.source`), the arm (:mod:`~sadem.real.robot`; on hardware
-:mod:`~sadem.real.ur_robot`, its twin :mod:`~sadem.real.sim_robot` on
-:mod:`~sadem.real.ur5e`), the pipeline over all of them (:mod:`~sadem.real.run`), and a
-low-level policy that searches a simulated twin staged from the observation
-(:mod:`~sadem.real.twin_policy`).
+(:mod:`~sadem.real.source`), the arm (:mod:`~sadem.real.robot`, :mod:`~sadem.real.ur5e`),
+the pipeline over all of them (:mod:`~sadem.real.run`), and a low-level policy that
+searches a simulated twin staged from the observation (:mod:`~sadem.real.twin_policy`).
 
 Needs the ``twin`` extra (``pip install sadem[twin]``: Open3D, mink); the real cameras
 also need ``pyk4a``, the real arm ``ur-rtde``. Only the CLI imports it, when a command

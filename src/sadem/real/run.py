@@ -81,9 +81,10 @@ from sadem.real.robot import (
     MotionReport,
     PushConfig,
     Robot,
+    SimRobot,
     Waypoint,
+    bin_world,
 )
-from sadem.real.sim_robot import SimRobot, bin_world
 from sadem.real.source import OBSERVE, draw_env_cloud, draw_object_cloud
 from sadem.sim.objects import ObjectSpec
 from sadem.sim.perception import CAMERAS, MeshSurfaceSource, SurfaceSamples, sample_surface
@@ -201,7 +202,7 @@ class Cell(Protocol):
 
 class TwinCell:
     """The digital twin: the simulator's bin (fixed panels) with ``obj`` on a free
-    joint, the UR5e twin (:class:`~sadem.real.sim_robot.SimRobot`) beside it at
+    joint, the UR5e twin (:class:`~sadem.real.robot.SimRobot`) beside it at
     :data:`~sadem.real.robot.TWIN_BASE`, and three simulated Kinects
     (:class:`~sadem.real.cameras.SimRig`, noise ``noise``; ``None``: exact depth;
     ``calibration``: the twin's own poses by default) rendering the same MuJoCo world,
@@ -279,7 +280,7 @@ class TwinCell:
 class HardwareCell:
     """A lab's cell: its calibrated ``rig`` (e.g.
     :class:`~sadem.real.cameras.AzureKinectRig`), its ``robot`` (e.g.
-    :class:`~sadem.real.ur_robot.URRobot`), the robot's ``base`` in the world frame of the
+    :class:`~sadem.real.robot.URRobot`), the robot's ``base`` in the world frame of the
     calibration, and the bin's ``panels``. Staging asks the operator to place the
     object (``ask``: a prompt function, :func:`input` by default)."""
 

@@ -2,7 +2,7 @@
 
 The kinematics are Universal Robots' published Denavit-Hartenberg parameters of the
 UR5e (:data:`UR5E_DH`), so the model's base frame, joint angles and flange frame are
-those of the real controller: a TCP pose sent to :class:`~sadem.real.ur_robot.URRobot` and
+those of the real controller: a TCP pose sent to :class:`~sadem.real.robot.URRobot` and
 the same pose reached by the twin's inverse kinematics mean the same joint angles.
 MuJoCo Menagerie's ``universal_robots_ur5e`` (PyPI ``mujoco-menagerie``) has the same
 chain, rounded to the millimetre and with the manufacturer's meshes; that package ships
