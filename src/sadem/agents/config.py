@@ -41,7 +41,7 @@ class AgentConfig:
     between points are below 1, and lambda = 0.1 makes the training-time selection, the
     bootstrap of Eq. 4 and the weights of Eq. 3 uniform over the points (exp(0.1 dq) < 1.1).
     On the synthetic tasks, whose greedy policies are what is scored, both values learn
-    alike (``benchmarks/RESULTS_train.md``), so that test does not decide it.
+    alike (``docs/history.md``), so that test does not decide it.
 
     ``demo_ratio`` / ``bc_weight``: the share of each batch drawn from demonstrations and
     the weight of the actor's behaviour-cloning term on them (both 0 without
@@ -292,7 +292,7 @@ def _jsonable(value: Any) -> Any:
 def policy_kwargs(config: AgentConfig) -> dict[str, Any]:
     """``policy_kwargs`` for :class:`~sadem.agents.td3.HybridPolicy`: every field of
     ``config`` that the policy takes, JSON-serialisable (SB3 saves them in the zip)."""
-    from sadem.agents.td3 import HybridPolicy
+    from sadem.agents.policy import HybridPolicy
 
     names = _parameters(HybridPolicy)
     return {f.name: _jsonable(getattr(config, f.name)) for f in fields(config) if f.name in names}
