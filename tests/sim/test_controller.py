@@ -129,3 +129,18 @@ def test_free_across_needs_the_servo():
             np.inf,
             PrimitiveConfig(free_across=True),
         )
+
+
+def test_the_normal_force_read_from_the_solver_matches_the_contact_forces():
+    scene = _scene(SERVO)
+    m, d = scene.model, scene.data
+    scene.set_object_pose(np.array([0.0, 0.0, 0.035]), np.array([0.7071068, 0.7071068, 0, 0]))
+    mujoco.mj_forward(m, d)
+    scene.teleport_gripper(np.array([0.0, 0.0, 0.1]))
+    scene.set_gripper_target(np.array([0.0, 0.0, 0.06]))  # 2 cm into the box's top
+    mujoco.mj_step(m, d, 300)
+    points, forces = scene.gripper_contacts()
+    assert len(points) > 0
+    # The finger presses straight down: the normal force is the whole force.
+    assert scene.gripper_normal_force() == pytest.approx(np.linalg.norm(forces.sum(0)), rel=0.05)
+    assert scene.gripper_normal_force() == pytest.approx(SERVO.force_limit, rel=0.1)

@@ -287,7 +287,6 @@ class ManipulateEnv(BinEnv):
         self.initial = self._current_pose()
         self._env_points, self._env_labels = self.source.env_cloud(panels, rng)
         self._steps = 0
-        self._peak_force = 0.0
         self._episode += 1
         obs = self._observe()
         if self.render_mode == "human":
@@ -314,7 +313,6 @@ class ManipulateEnv(BinEnv):
             on_tick=self._tick,
         )
         self._steps += 1
-        self._peak_force = max(self._peak_force, result.peak_force)
         current = self._current_pose()
         distance = mean_distance(self._distance_points, current, self.target, self._symmetries)
         out_of_bounds = bool(
@@ -484,6 +482,12 @@ class ManipulateEnv(BinEnv):
 
     # -- rendering -------------------------------------------------------------------
 
+    @property
+    def scene(self) -> Scene:
+        """The current episode's scene (read it, e.g. its contact forces from ``on_tick``;
+        write to it only through the env)."""
+        return self._require_reset("scene")
+
     def _tick(self) -> None:
         if self.render_mode == "human":
             self.render()
@@ -585,7 +589,6 @@ class ManipulateEnv(BinEnv):
             "mujoco_warnings": int(sum(w.number for w in self._scene.data.warning)),
             "mass": mass,
             "floor_friction": floor_friction,
-            "peak_force": self._peak_force,
         }
 
     def _check_shared(self, episode: Episode, options: dict) -> None:

@@ -51,7 +51,8 @@ Rates = dict[str, dict[str, float]]
 
 class Outcome(NamedTuple):
     """One episode of the check: whether it succeeded, the object's ``k_s`` and the
-    largest force (N) the gripper put on the object."""
+    largest normal force (N, summed over the contacts) of the gripper on the object at
+    a control tick of its pushes."""
 
     success: bool
     k_s: float
@@ -90,12 +91,22 @@ def run_cell(
         options["object"] = object_name
     desc = f"{object_name or 'any'} {stiffness} {strategy}"
     episodes = tqdm(range(seeds), desc=desc, leave=False, disable=not progress)
+    peak = 0.0
+
+    def watch() -> None:
+        # Read at every control tick of the pushes; the env itself tracks no force.
+        nonlocal peak
+        peak = max(peak, env.unwrapped.scene.gripper_normal_force())
+
     outcomes = []
-    for i in episodes:
-        info = run_episode(env, actor, SEED_OFFSET + i, options).info
-        outcomes.append(
-            Outcome(bool(info["is_success"]), float(info["k_s"]), float(info["peak_force"]))
-        )
+    previous, env.unwrapped.on_tick = env.unwrapped.on_tick, watch
+    try:
+        for i in episodes:
+            peak = 0.0
+            info = run_episode(env, actor, SEED_OFFSET + i, options).info
+            outcomes.append(Outcome(bool(info["is_success"]), float(info["k_s"]), peak))
+    finally:
+        env.unwrapped.on_tick = previous
     return outcomes
 
 

@@ -505,6 +505,14 @@ class FlexScene(Scene):
         sign = np.where(flex2, 1.0, -1.0)
         return d.contact.pos[idx].copy(), world * sign[:, None]
 
+    def gripper_normal_force(self) -> float:
+        """Normal force (N, >= 0) of the gripper on the box, summed over their contacts."""
+        idx, _ = self._gripper_flex()
+        if len(idx) == 0:
+            return 0.0
+        rows = self.data.contact.efc_address[idx]
+        return float(self.data.efc_force[rows[rows >= 0]].sum())
+
     def gripper_penetration(self) -> float:
         """Deepest penetration (m, >= 0) of the gripper into anything, after mj_forward."""
         d = self.data

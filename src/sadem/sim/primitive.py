@@ -81,8 +81,6 @@ class PrimitiveResult:
 
     blocked: bool
     substeps: int
-    peak_force: float = 0.0
-    """The largest total force (N) of the gripper on the object at a control tick."""
 
 
 def _path(points: list[np.ndarray], speeds: list[float], tick: float) -> np.ndarray:
@@ -151,12 +149,11 @@ def execute(
     soft = bool(np.isfinite(k_s)) and scene.cfg.soft_torque
     chunk = (cfg.stiffness_substeps if soft else cfg.control_substeps) * per
     chunks_per_tick = max(1, cfg.control_substeps * per // chunk)
-    peak = 0.0
 
     lead = scene.cfg.servo_damping / scene.cfg.servo_stiffness
 
     def follow(path: np.ndarray, across: np.ndarray | None = None) -> None:
-        nonlocal substeps, peak
+        nonlocal substeps
         for target in path:
             if across is not None:
                 # No servo force across the stroke: the target's cross component is the
@@ -170,7 +167,6 @@ def execute(
                     _apply_stiffness(scene, k_s)
                 mujoco.mj_step(m, d, chunk)
             substeps += chunk * chunks_per_tick
-            peak = max(peak, _contact_force(scene))
             if on_tick is not None:
                 on_tick()
 
@@ -205,13 +201,7 @@ def execute(
     if not cfg.adhesive:
         scene.park_gripper()
     substeps += settle(scene, cfg)
-    return PrimitiveResult(blocked=False, substeps=substeps, peak_force=peak)
-
-
-def _contact_force(scene: Scene) -> float:
-    """Magnitude (N) of the gripper's total contact force on the object now."""
-    _, forces = scene.gripper_contacts()
-    return float(np.linalg.norm(forces.sum(axis=0))) if len(forces) else 0.0
+    return PrimitiveResult(blocked=False, substeps=substeps)
 
 
 def _apply_stiffness(scene: Scene, k_s: float) -> None:

@@ -691,6 +691,22 @@ class Scene:
         sign = np.where(obj2[idx], 1.0, -1.0)
         return contacts.pos[idx].copy(), world * sign[:, None]
 
+    def gripper_normal_force(self) -> float:
+        """Normal force (N, >= 0) of the gripper on the object, summed over their contacts:
+        the constraint solver's normal rows, read without building contact frames."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return 0.0
+        geom = d.contact.geom[:n]
+        pairs = (self._is_object[geom[:, 0]] & self._is_gripper[geom[:, 1]]) | (
+            self._is_gripper[geom[:, 0]] & self._is_object[geom[:, 1]]
+        )
+        if not pairs.any():
+            return 0.0
+        rows = d.contact.efc_address[:n][pairs]
+        return float(d.efc_force[rows[rows >= 0]].sum())
+
     def gripper_penetration(self) -> float:
         """Deepest penetration (m, >= 0) of the gripper into anything, after mj_forward."""
         d = self.data
