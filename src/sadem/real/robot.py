@@ -71,6 +71,11 @@ class ForceLimitError(RobotError):
     """The TCP force passed ``Limits.max_force`` during a motion; the arm was stopped."""
 
 
+class ProtectiveStopError(RobotError):
+    """The controller went into a protective stop during a motion; the arm is stopped
+    and stays so until the operator clears it on the pendant."""
+
+
 class RobotConnectionError(RobotError, ConnectionError):
     """The robot controller did not answer."""
 
@@ -104,11 +109,19 @@ class Limits:
 @dataclass(frozen=True)
 class Waypoint:
     """One linear TCP move's end: ``position`` ``(3,)`` (m, base frame) reached at
-    ``speed`` (m/s) from the previous waypoint; ``label`` names it in errors and logs."""
+    ``speed`` (m/s) from the previous waypoint; ``label`` names it in errors and logs.
+
+    ``guard`` (N): a guarded move, for a push into an object that may not give way. The
+    arm stops short of the waypoint, without an error, once the TCP force passes the
+    guard (or the TCP cannot reach it), and the motion ends there
+    (:attr:`MotionReport.guarded`); ``Limits.max_force`` still stops any move with a
+    :class:`ForceLimitError`.
+    """
 
     position: np.ndarray
     speed: float
     label: str
+    guard: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", np.asarray(self.position, dtype=float))
@@ -116,7 +129,8 @@ class Waypoint:
     def __repr__(self) -> str:
         p = self.position
         where = f"({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f})" if p.shape == (3,) else str(p)
-        return f"Waypoint({self.label!r}, {where} m, {self.speed:.3f} m/s)"
+        guard = "" if self.guard is None else f", guard {self.guard:.1f} N"
+        return f"Waypoint({self.label!r}, {where} m, {self.speed:.3f} m/s{guard})"
 
 
 @dataclass(frozen=True)
@@ -129,8 +143,11 @@ class PushConfig:
     starts; ``transit_height``: TCP height above the floor for moves over the bin
     (above its 12 cm walls); ``floor_z``: the bin floor's height in the base frame;
     ``finger_radius``: the tool's (the TCP is its fingertip hemisphere's centre);
-    ``min_finger_height``: the fingertip's least clearance above the floor.
-    The speeds are slower than the simulation's: they are for a real arm.
+    ``min_finger_height``: the fingertip's least clearance above the floor;
+    ``push_guard``: the TCP force (N) at which a stride stops short and the push ends
+    (:attr:`Waypoint.guard`): an object pinned against the floor or a panel is not
+    pushed harder, as the simulator's gripper, on its soft weld, cannot push it harder
+    either. The speeds are slower than the simulation's: they are for a real arm.
     """
 
     precontact: float = 0.03
@@ -145,6 +162,7 @@ class PushConfig:
     floor_z: float = 0.0
     finger_radius: float = ToolConfig().radius
     min_finger_height: float = 0.002
+    push_guard: float = 20.0
 
     @classmethod
     def from_primitive(cls, cfg: PrimitiveConfig, **overrides: Any) -> PushConfig:
@@ -299,17 +317,25 @@ def check_waypoints(waypoints: Sequence[Waypoint], limits: Limits) -> None:
                 f"{where}: speed {wp.speed} m/s is not in (0, {limits.max_speed}] m/s "
                 "(Limits.max_speed)"
             )
+        if wp.guard is not None and not (0.0 < wp.guard < limits.max_force):
+            raise LimitError(
+                f"{where}: guard {wp.guard} N is not in (0, {limits.max_force}) N "
+                "(below Limits.max_force)"
+            )
 
 
 @dataclass
 class MotionReport:
     """What a motion did: ``positions`` ``(K, 3)``, the TCP where each of its K waypoints
     ended (m, base frame; the planned points for a dry run), and ``peak_force``, the
-    largest TCP force magnitude read during it (N)."""
+    largest TCP force magnitude read during it (N). ``guarded``: the index of the
+    guarded waypoint (:attr:`Waypoint.guard`) where the arm stopped short and the motion
+    ended (``positions`` then ends with the TCP there), ``None`` when it ran through."""
 
     positions: np.ndarray
     peak_force: float = 0.0
     waypoints: list[Waypoint] = field(default_factory=list)
+    guarded: int | None = None
 
 
 @runtime_checkable
@@ -361,12 +387,18 @@ class _CheckedRobot:
     limits: Limits
     home_position: np.ndarray
     travel_speed: float
+    _force: float = 0.0
 
     def follow(self, waypoints: Sequence[Waypoint]) -> MotionReport:
         waypoints = list(waypoints)
         check_waypoints(waypoints, self.limits)
         self._check_reachable(waypoints)
-        return self._execute(waypoints)
+        try:
+            return self._execute(waypoints)
+        except KeyboardInterrupt:
+            # An operator's Ctrl-C mid-motion: the arm must not run on to its target.
+            self.stop()
+            raise
 
     def move_to(self, position: np.ndarray, speed: float | None = None) -> MotionReport:
         target = np.asarray(position, dtype=float)
@@ -386,8 +418,10 @@ class _CheckedRobot:
         return self.follow([Waypoint(self.home_position.copy(), self.travel_speed, "home")])
 
     def _check_force(self, index: int, wp: Waypoint, peak: float) -> float:
-        """Read the TCP force; over the limit, stop and raise. Returns the new peak."""
+        """Read the TCP force (kept in ``_force``); over the limit, stop and raise.
+        Returns the new peak."""
         force = float(np.linalg.norm(self.tcp_force()))
+        self._force = force
         if force > self.limits.max_force:
             self.stop()
             raise ForceLimitError(
@@ -516,7 +550,8 @@ class URRobot(_CheckedRobot):
                 x, y, z = wp.position
                 print(
                     f"dry run {i:2d} {wp.label:<10} moveL to ({x:+.4f}, {y:+.4f}, {z:+.4f}) m "
-                    f"at {wp.speed:.3f} m/s",
+                    f"at {wp.speed:.3f} m/s, stop over {self.limits.max_force:.1f} N"
+                    + ("" if wp.guard is None else f", push guard {wp.guard:.1f} N"),
                     file=self.out,
                 )
             self._planned_position = waypoints[-1].position.copy()
@@ -534,8 +569,13 @@ class URRobot(_CheckedRobot):
             deadline = self._clock() + 2 * length / wp.speed + 2 * wp.speed / self.acceleration
             deadline += 1.0
             while True:
+                self._check_safety(i, wp)
                 peak = self._check_force(i, wp, peak)
                 here = self.tcp_position()
+                if wp.guard is not None and self._force > wp.guard:
+                    self.stop()
+                    reached.append(here)
+                    return MotionReport(np.array(reached), peak, waypoints, guarded=i)
                 running = self._control.getAsyncOperationProgress() >= 0
                 if not running and np.linalg.norm(here - wp.position) <= self.arrive_tol:
                     break
@@ -548,6 +588,23 @@ class URRobot(_CheckedRobot):
                 self._sleep(self.poll_period)
             reached.append(here)
         return MotionReport(np.array(reached), peak, waypoints)
+
+    def _check_safety(self, index: int, wp: Waypoint) -> None:
+        """Raise :class:`ProtectiveStopError` when the controller reports a protective or
+        emergency stop (``isProtectiveStopped`` / ``isEmergencyStopped`` of ur-rtde's
+        receive interface; a controller without them is not asked)."""
+        for query, what in (
+            ("isProtectiveStopped", "a protective stop"),
+            ("isEmergencyStopped", "an emergency stop"),
+        ):
+            stopped = getattr(self._receive, query, None)
+            if stopped is not None and stopped():
+                self.stop()
+                raise ProtectiveStopError(
+                    f"the controller at {self.host!r} reports {what} on the way to waypoint "
+                    f"{index} ({wp!r}); the arm is stopped: find the cause, clear it on the "
+                    "pendant, then start a new run"
+                )
 
     def push(
         self,
@@ -598,6 +655,19 @@ class URRobot(_CheckedRobot):
         self.close()
 
 
+def panel_box(panel: Panel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The box geom of ``panel`` as :meth:`~sadem.sim.scene.Scene.set_layout` places it:
+    centre ``(3,)``, quaternion ``(4,)`` and half sizes ``(3,)`` (world frame, m), its
+    inner face on the panel's face line and its bottom on the floor."""
+    normal = np.asarray(panel.normal)
+    centre = np.asarray(panel.centre) - normal * panel.thickness / 2
+    return (
+        np.array([centre[0], centre[1], panel.height / 2]),
+        np.array([np.cos(panel.yaw / 2), 0.0, 0.0, np.sin(panel.yaw / 2)]),
+        np.array([panel.half_length, panel.thickness / 2, panel.height / 2]),
+    )
+
+
 def bin_world(
     obj: ObjectSpec, panels: Sequence[Panel] | None = None, cfg: SceneConfig | None = None
 ) -> mujoco.MjSpec:
@@ -612,13 +682,8 @@ def bin_world(
     if panels is None:
         panels = sample_layout(np.random.default_rng(0), "fixed", cfg)
     for i, panel in enumerate(panels):
-        # The geometry of Scene.set_layout, written into the spec before compiling.
         geom = spec.geom(f"panel_{i}")
-        normal = np.asarray(panel.normal)
-        centre = np.asarray(panel.centre) - normal * panel.thickness / 2
-        geom.pos = [centre[0], centre[1], panel.height / 2]
-        geom.quat = [np.cos(panel.yaw / 2), 0.0, 0.0, np.sin(panel.yaw / 2)]
-        geom.size = [panel.half_length, panel.thickness / 2, panel.height / 2]
+        geom.pos, geom.quat, geom.size = (list(v) for v in panel_box(panel))
     for pair in list(spec.pairs):
         if pair.geomname1 in ("finger", "palm"):
             spec.delete(pair)
@@ -819,13 +884,19 @@ class SimRobot(_CheckedRobot):
                 peak = self._check_force(i, wp, peak)
                 if self.on_tick is not None:
                     self.on_tick()
+                if wp.guard is not None and self._force > wp.guard:
+                    return self._stop_short(i, reached, peak, waypoints)
             for _ in range(settle_ticks):
                 close = np.linalg.norm(self.tcp_position() - wp.position) <= self.reach_tol
                 if close and np.abs(d.qvel[self._qvel]).max() < self.still_speed:
                     break
                 mujoco.mj_step(m, d, self.control_substeps)
                 peak = self._check_force(i, wp, peak)
+                if wp.guard is not None and self._force > wp.guard:
+                    return self._stop_short(i, reached, peak, waypoints)
             here = self.tcp_position()
+            if wp.guard is not None and np.linalg.norm(here - wp.position) > self.reach_tol:
+                return self._stop_short(i, reached, peak, waypoints)
             if np.linalg.norm(here - wp.position) > self.reach_tol:
                 self.stop()
                 raise RobotError(
@@ -835,6 +906,19 @@ class SimRobot(_CheckedRobot):
                 )
             reached.append(here)
         return MotionReport(np.array(reached), peak, waypoints)
+
+    def _stop_short(
+        self, index: int, reached: list[np.ndarray], peak: float, waypoints: list[Waypoint]
+    ) -> MotionReport:
+        """End a motion at guarded waypoint ``index``: hold the joints, let the arm come
+        to rest, and report where the TCP stopped."""
+        self.stop()
+        for _ in range(int(np.ceil(0.1 / self.tick))):
+            mujoco.mj_step(self.model, self.data, self.control_substeps)
+            peak = self._check_force(index, waypoints[index], peak)
+            if self.on_tick is not None:
+                self.on_tick()
+        return MotionReport(np.array([*reached, self.tcp_position()]), peak, waypoints, index)
 
     def stop(self) -> None:
         """Hold the joints where they are now."""

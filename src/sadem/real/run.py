@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -74,18 +74,28 @@ from sadem.real.perception import (
     PerceptionError,
     perceive,
 )
+from sadem.real.planner import (
+    ApproachPlan,
+    ApproachPlanner,
+    ApproachRefused,
+    PlannerConfig,
+    fitted_panels,
+)
 from sadem.real.robot import (
     TWIN_BASE,
     BaseFrame,
+    ForceLimitError,
     Limits,
-    MotionReport,
+    ProtectiveStopError,
     PushConfig,
     Robot,
     SimRobot,
+    UnreachableError,
     Waypoint,
     bin_world,
 )
 from sadem.real.source import OBSERVE, draw_env_cloud, draw_object_cloud
+from sadem.real.ur5e import ToolConfig
 from sadem.sim.objects import ObjectSpec
 from sadem.sim.perception import CAMERAS, MeshSurfaceSource, SurfaceSamples, sample_surface
 from sadem.sim.primitive import PrimitiveConfig
@@ -147,7 +157,8 @@ class RunConfig:
     samples, and the fused points cost the shipped agent most of its success, see the
     README) or ``fused`` (the capture's own points); ``observe_stiffness``: the policy
     also observes the object's ``softness``, from the presses' estimate of ``k_s``
-    (an agent trained with Manipulate-v0's ``observe_stiffness``).
+    (an agent trained with Manipulate-v0's ``observe_stiffness``); ``planner``: the
+    approach planner's clearances (:class:`~sadem.real.planner.PlannerConfig`).
     """
 
     max_steps: int = 10
@@ -167,6 +178,7 @@ class RunConfig:
     probe: ProbeConfig = ProbeConfig()
     push: PushConfig = TWIN_PUSH
     perception: PerceptionConfig = PerceptionConfig()
+    planner: PlannerConfig = PlannerConfig()
 
     def __post_init__(self) -> None:
         if min(self.max_steps, self.n_object_points, self.n_env_points, self.locate_yaws) < 1:
@@ -183,6 +195,8 @@ class Cell(Protocol):
     robot: Robot
     base: BaseFrame
     panels: tuple[Panel, ...]
+    tool: ToolConfig
+    """The arm's tool: the geometry the approach planner keeps clear of the bin."""
 
     def stage(self, rng: np.random.Generator, stiffness: str) -> None:
         """Put a new object in the bin (``stiffness``: rigid, soft or mixed)."""
@@ -223,7 +237,11 @@ class TwinCell:
         self.scene_cfg = scene
         self.panels = sample_layout(np.random.default_rng(0), "fixed", scene)
         self.base = TWIN_BASE
-        self.arm = SimRobot(limits, world=bin_world(obj, self.panels, scene), base=self.base)
+        # The arm's finger is the simulated gripper's, whatever the scene's constants.
+        self.tool = ToolConfig.from_scene(scene)
+        self.arm = SimRobot(
+            limits, world=bin_world(obj, self.panels, scene), base=self.base, tool=self.tool
+        )
         self.robot: Robot = self.arm
         self.model, self.data = self.arm.model, self.arm.data
         joint = self.model.joint("object_free")
@@ -281,8 +299,10 @@ class HardwareCell:
     """A lab's cell: its calibrated ``rig`` (e.g.
     :class:`~sadem.real.cameras.AzureKinectRig`), its ``robot`` (e.g.
     :class:`~sadem.real.robot.URRobot`), the robot's ``base`` in the world frame of the
-    calibration, and the bin's ``panels``. Staging asks the operator to place the
-    object (``ask``: a prompt function, :func:`input` by default)."""
+    calibration, the bin's ``panels`` and the arm's ``tool`` (measure it: the
+    approach planner keeps this geometry clear of object and panels). Staging asks the
+    operator to place the object (``ask``: a prompt function, :func:`input` by
+    default)."""
 
     def __init__(
         self,
@@ -291,8 +311,10 @@ class HardwareCell:
         base: BaseFrame,
         panels: tuple[Panel, ...],
         ask: Callable[[str], str] = input,
+        tool: ToolConfig | None = None,
     ) -> None:
         self.rig, self.robot, self.base, self.panels = rig, robot, base, panels
+        self.tool = tool if tool is not None else ToolConfig()
         self._ask = ask
 
     def stage(self, rng: np.random.Generator, stiffness: str) -> None:
@@ -333,11 +355,20 @@ class EpisodeRecord:
     icp_error_deg: list[float] = field(default_factory=list)
     seconds_per_step: float = 0.0
     error: str | None = None
+    stop: str | None = None
+    """What ended the episode early (:data:`STOPS`, or ``operator``); ``None``: nothing."""
+    refused: int = 0
+    """Contacts refused before motion (no collision-free approach), over all steps."""
     seconds: dict[str, float] = field(default_factory=dict)
 
 
 def press(
-    cell: Cell, point: np.ndarray, normal: np.ndarray, target: float, cfg: RunConfig
+    cell: Cell,
+    point: np.ndarray,
+    normal: np.ndarray,
+    target: float,
+    cfg: RunConfig,
+    planner: ApproachPlanner | None = None,
 ) -> tuple[float, float]:
     """One guarded press into ``point`` ``(3,)`` (world) along ``-normal`` up to
     ``target`` N: the measured force (N) and the compression (m), the fingertip's
@@ -345,18 +376,23 @@ def press(
 
     The approach moves ``press_step`` at a time, then, once the tool feels
     ``contact_force``, a tenth of that, so that the force does not overshoot its target
-    by much on a stiff object."""
+    by much on a stiff object. With a ``planner`` (the object's model at its located
+    pose), the way down to the press start is checked against object, panels and floor
+    first (:class:`~sadem.real.planner.ApproachRefused` before anything moves)."""
     robot, base, push = cell.robot, cell.base, cfg.push
-    tcp = base.point_to_base(point + push.finger_radius * normal)
+    radius = planner.tool.radius if planner is not None else push.finger_radius
+    tcp = base.point_to_base(point + radius * normal)
     down = -base.vector_to_base(normal)
     start = tcp - down * cfg.probe.standoff
-    transit = max(start[2], push.floor_z + push.transit_height)
-    robot.follow(
-        [
-            Waypoint(np.r_[start[:2], transit], push.travel_speed, "above press"),
-            Waypoint(start, push.approach_speed, "press start"),
-        ]
-    )
+    clear = planner.clear_height() if planner is not None else 0.0
+    transit = max(start[2], push.floor_z + push.transit_height, clear)
+    approach = [
+        Waypoint(np.r_[start[:2], transit], push.travel_speed, "above press"),
+        Waypoint(start, push.approach_speed, "press start"),
+    ]
+    if planner is not None:
+        planner.check(robot.tcp_position(), approach)
+    robot.follow(approach)
     zero = getattr(robot, "zero_force_sensor", None)
     if zero is not None:
         zero()
@@ -378,19 +414,51 @@ def press(
 
 
 def _probe(
-    cell: Cell, points: np.ndarray, normals: np.ndarray, rng: np.random.Generator, cfg: RunConfig
+    cell: Cell,
+    points: np.ndarray,
+    normals: np.ndarray,
+    rng: np.random.Generator,
+    cfg: RunConfig,
+    planner: ApproachPlanner | None = None,
 ) -> tuple[float, np.ndarray, np.ndarray]:
     """Press the object ``T`` times: ``(k_s, clouds (T, N_t, 3), forces (T,))``. ``k_s``
     comes from the measured forces and compressions
     (:func:`~sadem.sim.probing.stiffness_from_compressions`); the contact clouds, the
     observed cloud dented by each compression as the simulator's probe builds them,
-    are the high-level agent's tactile input."""
-    idx = choose_press_points(points, normals, cfg.probe.n_presses, cfg.probe, rng)
-    targets = np.linspace(*cfg.probe.force_range, cfg.probe.n_presses)
+    are the high-level agent's tactile input. A press point whose approach the
+    ``planner`` refuses gives way to the next of a longer list of press points.
+
+    Raises:
+        ApproachRefused: fewer than ``T`` press points can be approached.
+    """
+    n = cfg.probe.n_presses
+    queue = [int(i) for i in choose_press_points(points, normals, n, cfg.probe, rng)]
+    tried = set(queue)
+    targets = np.linspace(*cfg.probe.force_range, n)
     clouds, forces, deltas = [], [], []
-    for i, target in zip(idx, targets, strict=True):
-        force, delta = press(cell, points[i], normals[i], float(target), cfg)
-        clouds.append(contact_cloud(points, normals, int(i), delta, cfg.probe, rng))
+    refusals: list[str] = []
+    for target in targets:
+        while queue:
+            i = queue.pop(0)
+            try:
+                force, delta = press(cell, points[i], normals[i], float(target), cfg, planner)
+            except ApproachRefused as exc:
+                if not refusals:
+                    # Drawn only when needed: a probe that is never refused keeps its draws.
+                    more = choose_press_points(
+                        points, normals, min(4 * n, len(points)), cfg.probe, rng
+                    )
+                    queue += [int(k) for k in more if int(k) not in tried]
+                    tried.update(queue)
+                refusals.append(str(exc))
+                continue
+            break
+        else:
+            raise ApproachRefused(
+                f"only {len(forces)} of {n} press points can be approached: "
+                + "; ".join(refusals[:2])
+            )
+        clouds.append(contact_cloud(points, normals, i, delta, cfg.probe, rng))
         forces.append(force)
         deltas.append(delta)
     cell.robot.home()
@@ -563,9 +631,16 @@ def run_episode(
 ) -> EpisodeRecord:
     """Run one episode (module docstring) and write its folder under ``out``.
 
-    A perception failure (no object after the crop), a diverged ICP, an unreachable
-    contact or a force over the limit ends the episode with the arm held where it is;
-    the record's ``error`` says what happened, and the episode counts as failed.
+    Each push's path is planned and checked first (:mod:`sadem.real.planner`, the
+    object's model at its located pose, the panels where the capture fitted them); a
+    contact that cannot be approached without a collision is refused before anything
+    moves, and the policy's next-best point is tried (:func:`candidates`), each refusal
+    and its reason in the step's record. A perception failure (no object after the
+    crop), a diverged ICP, no contact left to approach, an unreachable waypoint, a
+    force over the limit or a protective stop ends the episode with the arm held where
+    it is; the record's ``error`` says what happened (the interrupted step's entry is
+    written too), and the episode counts as failed. An operator's Ctrl-C stops the arm,
+    writes the episode the same way and raises :class:`OperatorStop` with its record.
     """
     check_choice("clouds", clouds, CLOUDS)
     twin = isinstance(cell, TwinCell)
@@ -580,6 +655,8 @@ def run_episode(
         cell.arm.on_tick = _chain(cell.arm.on_tick, film.tick)
     lines: list[str] = []
     step_seconds: list[float] = []
+    current: dict[str, Any] | None = None
+    interrupted = False
     started = time.perf_counter()
     record = EpisodeRecord(
         episode=episode,
@@ -597,10 +674,21 @@ def run_episode(
     )
     try:
         cell.stage(rng, stiffness)
+        planner = ApproachPlanner(
+            obj,
+            cell.panels,
+            cell.base,
+            cfg.push,
+            cell.robot.home_position,
+            tool=cell.tool,
+            scene=getattr(cell, "scene_cfg", None),
+            cfg=cfg.planner,
+        )
         t0 = time.perf_counter()
         pose, cloud_points, cloud_normals = eyes.locate()
+        _update(planner, pose, eyes, cell)
         t1 = time.perf_counter()
-        k_est, _, forces = _probe(cell, cloud_points, cloud_normals, rng, cfg)
+        k_est, _, forces = _probe(cell, cloud_points, cloud_normals, rng, cfg, planner)
         t2 = time.perf_counter()
         truth = cell.truth()
         record.k_s = truth[1] if truth is not None else float("nan")
@@ -610,6 +698,7 @@ def run_episode(
         action_type = "poke" if np.isinf(k_est) else "flip"
         # The presses may have nudged the object: decide from where it lies now.
         pose, idx, points, normals, env_points, env_labels = eyes.look()
+        _update(planner, pose, eyes, cell)
         pose, target = _decide(obj, pose, rotations, cell.panels, action_type, cfg.task)
         eyes.relabel(pose)
         record.action_type = action_type
@@ -639,25 +728,44 @@ def run_episode(
                 record.estimated_success = True
                 break
             action = np.asarray(low.act(obs), dtype=np.float64)
-            contact, normal = points[int(round(action[0]))], normals[int(round(action[0]))]
-            direction = action[1:4]
-            motion = cell.robot.push(
-                cell.base.point_to_base(contact),
-                cell.base.vector_to_base(normal),
-                cell.base.vector_to_base(direction),
-                cfg.push,
-            )
-            cell.robot.home()
+            options = candidates(low, obs, action, cfg.planner.max_candidates)
+            choice = _choose(options, points, normals, planner, cell.robot.tcp_position())
+            record.refused += len(choice.refused)
+            contact, normal = points[choice.index], normals[choice.index]
+            current = entry = _step_entry(step, contact, normal, choice)
+            if choice.plan is None:
+                raise ApproachRefused(
+                    f"step {step}: none of the policy's {len(choice.refused)} best contacts "
+                    f"can be approached without a collision; the best: "
+                    f"{choice.refused[0]['reason']}"
+                )
+            zero = getattr(cell.robot, "zero_force_sensor", None)
+            if zero is not None:
+                zero()
+            motion = cell.robot.follow(choice.plan.waypoints)
+            entry["peak_force"] = float(motion.peak_force)
+            if motion.guarded is not None:
+                # The object did not give way: the push ends where the arm stopped.
+                entry["guarded"] = motion.waypoints[motion.guarded].label
+                way_out = planner.leave(
+                    cell.robot.tcp_position(), choice.direction, choice.plan.mode
+                )
+                entry["waypoints"] += [_waypoint_entry(w) for w in way_out]
+                exit_motion = cell.robot.follow(way_out)
+                entry["peak_force"] = max(entry["peak_force"], float(exit_motion.peak_force))
             if film is not None:
                 film.snap()
             pose, idx, points, normals, env_points, env_labels = eyes.look()
+            _update(planner, pose, eyes, cell)
             record.steps = step + 1
-            entry = _step_entry(step, pose, cell, contact, normal, direction, motion)
+            entry["pose_pos"] = np.round(pose.pos, 5).tolist()
+            entry["pose_quat"] = np.round(pose.quat, 5).tolist()
             if clouds == "twin" and truth is not None:
                 entry.update(_pose_error(pose, cell.truth()[0], rotations))
             step_seconds.append(time.perf_counter() - s0)
             entry["seconds"] = step_seconds[-1]
             lines.append(json.dumps(entry))
+            current = None
             if "icp_error_mm" in entry:
                 record.icp_error_mm.append(entry["icp_error_mm"])
                 record.icp_error_deg.append(entry["icp_error_deg"])
@@ -674,17 +782,130 @@ def run_episode(
     except (PerceptionError, IcpDivergedError, ValueError, RuntimeError) as exc:
         cell.robot.stop()
         record.error = f"{type(exc).__name__}: {exc}"
+        record.stop = _stop_kind(exc)
         log(f"episode {episode}: stopped: {record.error}")
+    except KeyboardInterrupt:
+        cell.robot.stop()
+        interrupted = True
+        record.error = "KeyboardInterrupt: the operator stopped the run; the arm was stopped"
+        record.stop = "operator"
+        log(f"episode {episode}: {record.error}")
     finally:
         if film is not None:
             film.write(folder / "film.gif")
             film.close()
             cell.arm.on_tick = cell.arm.on_tick.first
+    if current is not None and record.error is not None:
+        # The step that was stopped: what it planned, refused and what stopped it.
+        current["error"] = record.error
+        lines.append(json.dumps(current))
     record.seconds_per_step = float(np.mean(step_seconds)) if step_seconds else 0.0
     record.seconds["total"] = time.perf_counter() - started
     atomic_write_text(folder / "steps.jsonl", "".join(line + "\n" for line in lines))
     atomic_write_text(folder / "episode.json", json.dumps(asdict(record), indent=2))
+    if interrupted:
+        raise OperatorStop(record)
     return record
+
+
+class OperatorStop(KeyboardInterrupt):
+    """The operator interrupted an episode (Ctrl-C): the arm was stopped and the
+    episode written; ``record`` is its :class:`EpisodeRecord`."""
+
+    def __init__(self, record: EpisodeRecord) -> None:
+        super().__init__(record.error)
+        self.record = record
+
+
+STOPS = ("force limit", "protective stop", "refused", "unreachable", "perception", "other")
+"""What ended an episode early (:attr:`EpisodeRecord.stop`), besides ``operator``."""
+
+
+def _stop_kind(exc: BaseException) -> str:
+    """The :data:`STOPS` entry of the exception that ended an episode."""
+    kinds = (
+        (ForceLimitError, "force limit"),
+        (ProtectiveStopError, "protective stop"),
+        (ApproachRefused, "refused"),
+        (UnreachableError, "unreachable"),
+        (PerceptionError, "perception"),
+    )
+    return next((kind for cls, kind in kinds if isinstance(exc, cls)), "other")
+
+
+def _update(planner: ApproachPlanner, pose: Pose, eyes: _Eyes, cell: Cell) -> None:
+    """The planner's obstacles as the robot knows them now: the object's model at
+    ``pose``; the panels where the last capture fitted their inner faces (else the
+    cell's known ones)."""
+    planner.set_pose(pose)
+    if eyes.capture is not None and eyes.capture.walls:
+        planner.set_panels(fitted_panels(eyes.capture.walls, cell.panels))
+
+
+def candidates(
+    policy: Policy, obs: dict[str, Any], action: np.ndarray, limit: int
+) -> Iterator[tuple[int, np.ndarray]]:
+    """The contacts a step may push at, best first, as ``(point index, direction (3,))``:
+    the policy's ``action``, then, for a policy with a score map (``point_scores`` and
+    ``point_params``: a per-point agent's critic and actor maps), its other points in
+    the order of their scores with the directions its actor gives them; at most
+    ``limit`` in all. The maps are computed only when the first choice is refused."""
+    first = int(round(float(action[0])))
+    yield first, np.asarray(action[1:4], dtype=np.float64)
+    scores = getattr(policy, "point_scores", None)
+    params = getattr(policy, "point_params", None)
+    if limit <= 1 or scores is None or params is None:
+        return
+    q = np.asarray(scores(obs), dtype=np.float64)
+    directions = np.asarray(params(obs), dtype=np.float64)
+    given = 1
+    for i in np.argsort(-q, kind="stable"):
+        if int(i) == first:
+            continue
+        yield int(i), directions[i, :3]
+        given += 1
+        if given >= limit:
+            return
+
+
+@dataclass
+class _Choice:
+    """The contact a step pushes at: the point's ``index``, the push ``direction``, the
+    checked ``plan`` (``None``: every candidate was refused), its ``rank`` among the
+    candidates and the ``refused`` ones before it (index, direction, reason)."""
+
+    index: int
+    direction: np.ndarray
+    plan: ApproachPlan | None
+    rank: int
+    refused: list[dict[str, Any]]
+
+
+def _choose(
+    options: Iterator[tuple[int, np.ndarray]],
+    points: np.ndarray,
+    normals: np.ndarray,
+    planner: ApproachPlanner,
+    origin: np.ndarray,
+) -> _Choice:
+    """The first of ``options`` whose approach the planner passes."""
+    refused: list[dict[str, Any]] = []
+    first: tuple[int, np.ndarray] | None = None
+    for rank, (i, direction) in enumerate(options):
+        if not 0 <= i < len(points):
+            raise ValueError(f"the policy chose point {i} of an object cloud of {len(points)}")
+        first = first or (i, direction)
+        try:
+            plan = planner.plan(points[i], normals[i], direction, origin)
+        except ApproachRefused as exc:
+            refused.append(
+                {"index": i, "direction": np.round(direction, 4).tolist(), "reason": str(exc)}
+            )
+            continue
+        return _Choice(i, direction, plan, rank, refused)
+    if first is None:
+        raise ValueError("the policy offered no contact to push at")
+    return _Choice(first[0], first[1], None, len(refused), refused)
 
 
 class _chain:
@@ -707,28 +928,31 @@ def _pose_error(pose: Pose, truth: Pose, rotations: np.ndarray) -> dict[str, flo
     }
 
 
-def _step_entry(
-    step: int,
-    pose: Pose,
-    cell: Cell,
-    contact: np.ndarray,
-    normal: np.ndarray,
-    direction: np.ndarray,
-    motion: MotionReport,
-) -> dict[str, Any]:
+def _step_entry(step: int, contact: np.ndarray, normal: np.ndarray, choice: _Choice) -> dict:
+    """A step's record before it moves: the contact pushed at (world frame), its rank
+    among the candidates and the ones refused, the plan (base-frame waypoints)."""
+    plan = choice.plan
     return {
         "step": step,
+        "index": choice.index,
         "contact": np.round(contact, 4).tolist(),
         "normal": np.round(normal, 4).tolist(),
-        "direction": np.round(direction, 4).tolist(),
-        "waypoints": [
-            {"label": w.label, "position": np.round(w.position, 4).tolist(), "speed": w.speed}
-            for w in motion.waypoints
-        ],
-        "peak_force": float(motion.peak_force),
-        "pose_pos": np.round(pose.pos, 5).tolist(),
-        "pose_quat": np.round(pose.quat, 5).tolist(),
+        "direction": np.round(choice.direction, 4).tolist(),
+        "candidate": choice.rank,
+        "refused": choice.refused,
+        "start": plan.start if plan is not None else None,
+        "mode": plan.mode if plan is not None else None,
+        "clearance_mm": (
+            {k: round(1e3 * v, 2) for k, v in plan.clearance.items()} if plan is not None else {}
+        ),
+        "waypoints": [_waypoint_entry(w) for w in (plan.waypoints if plan is not None else [])],
+        "peak_force": 0.0,
     }
+
+
+def _waypoint_entry(w: Waypoint) -> dict[str, Any]:
+    entry = {"label": w.label, "position": np.round(w.position, 4).tolist(), "speed": w.speed}
+    return entry if w.guard is None else entry | {"guard": w.guard}
 
 
 def _save_clouds(path: Path, capture: FusedCloud, obs: dict[str, Any]) -> None:
@@ -745,7 +969,8 @@ def _save_clouds(path: Path, capture: FusedCloud, obs: dict[str, Any]) -> None:
 def summarize(records: list[EpisodeRecord]) -> dict[str, Any]:
     """``success_rate`` (and by stiffness), ``icp_error_mm`` / ``icp_error_deg`` (median
     and 90th percentile over every tracked step), ``seconds_per_step`` (median), the
-    strategies chosen by stiffness and the episodes stopped by an error."""
+    strategies chosen by stiffness, the episodes stopped by an error (``stops`` by
+    kind, ``force_limit_stops``) and the contacts refused before motion."""
 
     def rate(rows: list[EpisodeRecord]) -> float | None:
         return float(np.mean([r.success for r in rows])) if rows else None
@@ -779,4 +1004,7 @@ def summarize(records: list[EpisodeRecord]) -> dict[str, Any]:
             else None
         ),
         "errors": sum(r.error is not None for r in records),
+        "stops": {k: n for k in (*STOPS, "operator") if (n := sum(r.stop == k for r in records))},
+        "force_limit_stops": sum(r.stop == "force limit" for r in records),
+        "refused_contacts": sum(r.refused for r in records),
     }

@@ -70,6 +70,18 @@ class ToolConfig:
     friction: float = SceneConfig().finger_friction
     mass: float = 0.9
 
+    @classmethod
+    def from_scene(cls, scene: SceneConfig, **overrides: float) -> ToolConfig:
+        """The tool whose finger is the scene's floating gripper's (radius, length,
+        friction): the twin's arm then touches the object as the simulator's gripper
+        does, whatever the scene's constants."""
+        finger = {
+            "radius": scene.finger_radius,
+            "finger_length": scene.finger_length,
+            "friction": scene.finger_friction,
+        }
+        return cls(**(finger | overrides))
+
     @property
     def tcp_offset(self) -> float:
         """Flange to the TCP (the hemisphere's centre) along the tool axis (m)."""
@@ -140,12 +152,14 @@ def arm_spec(tool: ToolConfig = ToolConfig(), name: str = "ur5e") -> mujoco.MjSp
             forcelimited=True,
         ).set_to_position(kp=servo["kp"])
         pos, quat, parent = list(end), _rx(alpha[i]), body
-    _add_tool(parent.add_body(name="flange", pos=pos, quat=quat, gravcomp=1.0), tool)
+    add_tool(parent.add_body(name="flange", pos=pos, quat=quat, gravcomp=1.0), tool)
     return spec
 
 
-def _add_tool(flange: mujoco.MjsBody, tool: ToolConfig) -> None:
-    """A palm box and one capsule for the two closed fingers, along the flange z."""
+def add_tool(flange: mujoco.MjsBody, tool: ToolConfig) -> None:
+    """A palm box and one capsule for the two closed fingers, along the flange z, on
+    ``flange`` (the arm's last body, or a free-standing body that stands for the tool
+    where a motion is checked for collisions)."""
     r, half = tool.radius, tool.finger_length / 2
     tcp = tool.tcp_offset
     flange.add_geom(
