@@ -15,6 +15,7 @@ from sadem.real.robot import (
     ForceLimitError,
     LimitError,
     Limits,
+    ProtectiveStopError,
     PushConfig,
     Robot,
     RobotConnectionError,
@@ -354,3 +355,76 @@ def test_missing_mink_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "mink", None)
     with pytest.raises(ImportError, match="pip install mink"):
         SimRobot()
+
+
+def test_dry_run_lines_give_the_speed_and_the_force_limit():
+    out = io.StringIO()
+    robot = ur(FakeUR(), dry_run=True, out=out, limits=Limits(max_force=35.0))
+    robot.follow(
+        [
+            Waypoint(np.array([0.0, 0.4, 0.2]), 0.1, "above"),
+            Waypoint(np.array([0.0, 0.42, 0.2]), 0.05, "stride 1", guard=20.0),
+        ]
+    )
+    lines = out.getvalue().splitlines()
+    assert "at 0.100 m/s, stop over 35.0 N" in lines[0] and "guard" not in lines[0]
+    assert lines[1].endswith("stop over 35.0 N, push guard 20.0 N")
+
+
+def test_a_protective_stop_stops_the_arm_with_the_reason():
+    class Stopped(FakeUR):
+        def isProtectiveStopped(self):
+            return self.moves >= 2
+
+    fake = Stopped()
+    robot = ur(fake)
+    with pytest.raises(ProtectiveStopError, match=r"protective stop .*waypoint 1 .*pendant"):
+        robot.follow(
+            [
+                Waypoint(np.array([0.0, 0.3, 0.3]), 0.1, "a"),
+                Waypoint(np.array([0.0, 0.35, 0.3]), 0.1, "b"),
+                Waypoint(np.array([0.0, 0.4, 0.3]), 0.1, "c"),
+            ]
+        )
+    assert len(fake.calls("moveL")) == 2 and fake.calls("stopL")
+
+
+def test_ctrl_c_during_a_motion_stops_the_arm_and_goes_on_up():
+    class Interrupted(FakeUR):
+        def getAsyncOperationProgress(self):
+            raise KeyboardInterrupt
+
+    fake = Interrupted()
+    with pytest.raises(KeyboardInterrupt):
+        ur(fake).move_to(np.array([0.0, 0.3, 0.3]))
+    assert fake.calls("stopL")
+
+
+def test_a_guarded_stride_stops_short_without_an_error():
+    # 25 N from the third moveL on: the guard (20 N) ends the motion there, under the
+    # 40 N limit, and the arm is stopped.
+    fake = FakeUR(force=lambda n: 25.0 if n >= 3 else 0.0)
+    robot = ur(fake)
+    report = robot.follow(
+        [
+            Waypoint(np.array([0.0, 0.4, 0.2]), 0.1, "start"),
+            Waypoint(np.array([0.0, 0.42, 0.2]), 0.1, "stride 1", guard=20.0),
+            Waypoint(np.array([0.0, 0.44, 0.2]), 0.1, "stride 2", guard=20.0),
+            Waypoint(np.array([0.0, 0.46, 0.2]), 0.1, "stride 3", guard=20.0),
+        ]
+    )
+    assert report.guarded == 2 and len(fake.calls("moveL")) == 3 and fake.calls("stopL")
+    with pytest.raises(LimitError, match="guard 50.0 N"):
+        robot.follow([Waypoint(np.array([0.0, 0.4, 0.2]), 0.1, "x", guard=50.0)])
+
+
+def test_the_twin_stops_a_guarded_push_into_the_ground_short():
+    pytest.importorskip("mink")
+    robot = SimRobot(Limits(lower=(-0.32, 0.10, -0.05)))
+    robot.move_to(np.array([0.0, 0.4, 0.05]))
+    report = robot.follow(
+        [Waypoint(np.array([0.0, 0.4, -0.01]), 0.01, "into the ground", guard=15.0)]
+    )
+    assert report.guarded == 0
+    assert 15.0 < report.peak_force < robot.limits.max_force
+    assert report.positions[-1][2] > -0.002

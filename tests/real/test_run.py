@@ -17,7 +17,16 @@ from sadem.policies import ScriptedPolicy
 from sadem.priors.grasp import is_upright
 from sadem.real.cameras import Calibration, kinect_calibration, sim_calibration
 from sadem.real.perception import perceive
-from sadem.real.run import RunConfig, TwinCell, press, run_episode, summarize
+from sadem.real.planner import PlannerConfig
+from sadem.real.run import (
+    OperatorStop,
+    RunConfig,
+    TwinCell,
+    candidates,
+    press,
+    run_episode,
+    summarize,
+)
 from sadem.sim.objects import get_object
 from sadem.sim.rendering import RenderingUnavailable
 from sadem.sim.stiffness import softness
@@ -249,3 +258,102 @@ def test_kinect_calibration_reads_factory_intrinsics_and_board_poses(tmp_path):
     extrinsics.write_text(json.dumps(poses))
     with pytest.raises(ValueError, match="kinect_0"):
         kinect_calibration(serials, extrinsics, pyk4a=_FakeK4A)
+
+
+class _PullAway:
+    """Pushes at the object point lowest on a side face along its outward normal: the
+    paper's start point, 3 cm behind the contact along that motion, is inside the box."""
+
+    def act(self, obs):
+        normals = np.asarray(obs["object_normals"])
+        side = np.flatnonzero(np.abs(normals[:, 2]) < 0.3)
+        i = int(side[np.argmin(np.asarray(obs["object_points"])[side, 2])])
+        return np.r_[i, normals[i]].astype(np.float32)
+
+
+class _Scored(_PullAway):
+    """The same first choice, and a score map whose next-best point is a top one pushed
+    level: what the run falls back on."""
+
+    def __init__(self):
+        self.maps = 0
+
+    def point_scores(self, obs):
+        self.maps += 1
+        return np.asarray(obs["object_normals"])[:, 2].astype(np.float32)
+
+    def point_params(self, obs):
+        n = len(obs["object_points"])
+        return np.tile(np.array([1.0, 0.0, 0.0], np.float32), (n, 1))
+
+
+def test_a_contact_that_cannot_be_approached_is_refused_before_motion(cell, tmp_path):
+    cfg = RunConfig(max_steps=1, planner=PlannerConfig(normal_start=False))
+    record = run_episode(
+        cell, cell.obj, _PullAway(), 5, np.random.default_rng(5), tmp_path, "rigid", "mesh", cfg
+    )
+    assert record.stop == "refused" and record.refused == 1 and record.steps == 0
+    assert record.error.startswith("ApproachRefused: step 0: none of the policy's 1 best")
+    (line,) = (tmp_path / "episode_0005" / "steps.jsonl").read_text().splitlines()
+    step = json.loads(line)
+    assert step["waypoints"] == [] and step["peak_force"] == 0.0
+    assert "object" in step["refused"][0]["reason"] and "error" in step
+    assert summarize([record])["stops"] == {"refused": 1}
+
+
+def test_a_refused_contact_gives_way_to_the_policys_next_best_point(cell, tmp_path):
+    policy = _Scored()
+    cfg = RunConfig(max_steps=1, planner=PlannerConfig(normal_start=False))
+    record = run_episode(
+        cell, cell.obj, policy, 5, np.random.default_rng(5), tmp_path, "rigid", "mesh", cfg
+    )
+    assert record.error is None and record.steps == 1 and record.refused == 1
+    step = json.loads((tmp_path / "episode_0005" / "steps.jsonl").read_text())
+    assert step["candidate"] == 1 and step["mode"] == "top" and policy.maps == 1
+    assert step["direction"] == [1.0, 0.0, 0.0]
+    assert [w["label"] for w in step["waypoints"]][-1] == "home"
+
+
+def test_candidates_are_the_action_then_the_score_map_and_computed_only_when_asked():
+    policy = _Scored()
+    obs = {
+        "object_points": np.zeros((4, 3), np.float32),
+        "object_normals": np.array([[0, 0, 0.1], [0, 0, 0.9], [0, 0, 0.5], [0, 0, 0.7]]),
+    }
+    options = candidates(policy, obs, np.array([2.0, 0.0, 1.0, 0.0]), limit=3)
+    assert next(options)[0] == 2 and policy.maps == 0
+    assert [i for i, _ in options] == [1, 3] and policy.maps == 1
+    assert [i for i, _ in candidates(ScriptedPolicy(), obs, np.zeros(4), 5)] == [0]
+
+
+def test_ctrl_c_stops_the_arm_and_records_the_episode(cell, tmp_path):
+    stops = []
+    real_stop, real_follow = cell.arm.stop, cell.arm.follow
+
+    def interrupted(waypoints):
+        if any(w.label == "contact" for w in waypoints):
+            raise KeyboardInterrupt
+        return real_follow(waypoints)
+
+    cell.arm.follow = interrupted
+    cell.arm.stop = lambda: (stops.append(True), real_stop())
+    try:
+        with pytest.raises(OperatorStop) as info:
+            run_episode(
+                cell,
+                cell.obj,
+                ScriptedPolicy(),
+                6,
+                np.random.default_rng(6),
+                tmp_path,
+                "rigid",
+                "mesh",
+                RunConfig(max_steps=2),
+            )
+    finally:
+        del cell.arm.follow, cell.arm.stop
+    assert stops and info.value.record.stop == "operator"
+    saved = json.loads((tmp_path / "episode_0006" / "episode.json").read_text())
+    assert saved["stop"] == "operator" and "operator" in saved["error"]
+    step = json.loads((tmp_path / "episode_0006" / "steps.jsonl").read_text())
+    assert step["waypoints"] and "KeyboardInterrupt" in step["error"]

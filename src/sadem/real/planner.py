@@ -49,12 +49,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from sadem.core.geometry import Pose
-from sadem.real.perception import Plane
 from sadem.real.robot import (
     BaseFrame,
     LimitError,
@@ -67,6 +67,9 @@ from sadem.real.robot import (
 from sadem.real.ur5e import ToolConfig, add_tool
 from sadem.sim.objects import ObjectSpec
 from sadem.sim.scene import Panel, SceneConfig
+
+if TYPE_CHECKING:  # perception needs Open3D; the planner itself does not
+    from sadem.real.perception import Plane
 
 __all__ = [
     "GROUPS",
