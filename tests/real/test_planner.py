@@ -29,7 +29,8 @@ def lying(x: float, y: float, yaw: float = 0.0) -> Pose:
     return Pose(np.array([x, y, rest_height(BOX, rot)]), mat_to_quat(rot))
 
 
-def planner(pose: Pose, cfg: PlannerConfig = PlannerConfig()) -> ApproachPlanner:
+def planner(pose: Pose, cfg: PlannerConfig | None = None) -> ApproachPlanner:
+    cfg = cfg if cfg is not None else PlannerConfig()
     p = ApproachPlanner(BOX, PANELS, TWIN_BASE, PUSH, HOME_POSITION, cfg=cfg)
     p.set_pose(pose)
     return p
