@@ -196,7 +196,7 @@ def _run(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from sadem.real.run import CLOUDS, RunConfig, run_episode, summarize
+    from sadem.real.run import CLOUDS, OperatorStop, RunConfig, run_episode, summarize
     from sadem.real.twin_policy import TwinPolicy
     from sadem.sim.objects import get_object
 
@@ -214,22 +214,30 @@ def _run(args: argparse.Namespace) -> int:
     if not args.json:
         print(f"sadem real run: {args.rig} cameras, {args.robot} arm, {source}", file=sys.stderr)
     records = []
+    interrupted = False
     try:
         bar = tqdm(range(args.episodes), desc="episodes", disable=args.json, file=sys.stderr)
         for k in bar:
             seed = args.seed + k
-            record = run_episode(
-                cell,
-                obj,
-                policy,
-                seed,
-                np.random.default_rng(seed),
-                args.out,
-                stiffness=args.stiffness,
-                clouds=args.clouds,
-                cfg=cfg,
-                log=log,
-            )
+            try:
+                record = run_episode(
+                    cell,
+                    obj,
+                    policy,
+                    seed,
+                    np.random.default_rng(seed),
+                    args.out,
+                    stiffness=args.stiffness,
+                    clouds=args.clouds,
+                    cfg=cfg,
+                    log=log,
+                )
+            except OperatorStop as stop:
+                # The arm is stopped and the episode written: summarise what ran.
+                records.append(stop.record)
+                interrupted = True
+                print(f"sadem real run: {stop.record.error}", file=sys.stderr)
+                break
             records.append(record)
             if record.error is not None and args.rig == "kinect":
                 print(f"sadem real run: stopped: {record.error}", file=sys.stderr)
@@ -239,8 +247,11 @@ def _run(args: argparse.Namespace) -> int:
         if isinstance(policy, TwinPolicy):
             policy.close()
     summary = summarize(records) | {"clouds": args.clouds, "policy": source}
+    if interrupted:
+        summary["interrupted"] = True
     print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
-    return 0
+    # 130: the shell's code for a run ended by Ctrl-C.
+    return 130 if interrupted else 0
 
 
 def _calibrate(args: argparse.Namespace) -> int:

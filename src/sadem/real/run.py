@@ -29,9 +29,12 @@ One episode on a :class:`Cell` (the twin, :class:`TwinCell`, or hardware,
    panels.
 6. **Manipulate.** At most ``max_steps`` pushes: the observation of ``Manipulate-v0``'s
    contract (object cloud and normals, goal flow from the ICP pose to the target, the
-   labelled env cloud), the low-level policy's action, :meth:`Robot.push
-   <sadem.real.robot.Robot.push>` (the paper's top and side contact modes), home,
-   perceive, track. The run stops when the *estimated* pose meets the success
+   labelled env cloud), the low-level policy's action, its path planned and checked
+   against object, panels and floor (:class:`~sadem.real.planner.ApproachPlanner`:
+   the paper's top and side contact modes from a clear height; a contact that cannot
+   be approached gives way to the policy's next-best point), :meth:`Robot.follow
+   <sadem.real.robot.Robot.follow>` through it and home (guarded strides), perceive,
+   track. The run stops when the *estimated* pose meets the success
    condition (the robot knows no other); the twin also scores the true pose, which is
    what its success rate reports.
 
@@ -40,8 +43,9 @@ at the true pose: the same scenes, arm and pushes, so the difference in success 
 perception gap alone.
 
 Every episode writes ``episode_NNNN/`` in the run folder: ``steps.jsonl`` (one record
-per step: ICP pose, fitness and error, the action, the planned waypoints, the TCP's
-peak force, seconds), ``clouds_NN.npz`` (the fused capture and the observation) and,
+per step: ICP pose, fitness and error, the action, the contacts refused before it and
+why, the planned waypoints, the TCP's peak force, seconds; a stopped step's entry with
+the error), ``clouds_NN.npz`` (the fused capture and the observation) and,
 with ``film=True``, ``film.gif`` of the twin.
 """
 
