@@ -1,4 +1,5 @@
-"""``sadem real run`` and ``sadem real calibrate``: the real pipeline, on hardware or its twin."""
+"""``sadem real run``, ``sadem real replay`` and ``sadem real calibrate``: the real
+pipeline, on hardware or its twin, and recorded episodes run again offline."""
 
 from __future__ import annotations
 
@@ -26,8 +27,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="run episodes of the pipeline",
         description="Episodes of probe -> decide -> manipulate over the real parts. Each "
         "episode writes OUT/episode_NNNN/ (steps.jsonl: ICP pose and error, action, "
-        "waypoints, peak force; clouds_NN.npz; film.gif with --film on the twin). Ends "
-        "with a summary (one JSON object with --json).",
+        "waypoints, peak force; clouds_NN.npz; replay.npz, what sadem real replay needs; "
+        "film.gif with --film on the twin). Ends with a summary (one JSON object with "
+        "--json).",
     )
     run.add_argument("--rig", default="sim", choices=("sim", "kinect"), help="cameras")
     run.add_argument("--robot", default="sim", choices=("sim", "ur"), help="arm")
@@ -59,6 +61,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--scripted", action="store_true", help="the scripted strategies instead of an agent"
     )
     run.add_argument(
+        "--high-checkpoint",
+        type=Path,
+        help="a high-level agent (e.g. src/sadem/checkpoints/high.zip) decides the target "
+        "pose and strategy from the presses, the panels and the grasp prior, instead of "
+        "the stiffness rule (rigid poked, soft flipped, the suggested pose)",
+    )
+    run.add_argument(
         "--twin-search",
         action="store_true",
         help="act by searching a simulated twin staged from each observation (the object "
@@ -84,6 +93,33 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     )
     run.add_argument("--json", action="store_true", help="print only the summary, as JSON")
     run.set_defaults(func=_run)
+
+    replay = verbs.add_parser(
+        "replay",
+        help="run recorded episodes again offline: no robot, no cameras",
+        description="Perception, ICP, the planner and the policies run again on the "
+        "clouds and measurements a sadem real run recorded (each episode folder's "
+        "replay.npz), with the run's settings; the records are written to OUT (never "
+        "over the recording) and compared with the recorded ones, the timings aside. "
+        "Ends with a summary (one JSON object with --json): same, and the first "
+        "difference of each episode that differs.",
+    )
+    replay.add_argument("run_dir", type=Path, help="a run folder or one episode folder")
+    replay.add_argument(
+        "--out", type=Path, help="folder of the replayed records (default: RUN_DIR-replay)"
+    )
+    replay.add_argument(
+        "--checkpoint",
+        type=Path,
+        help="low-level checkpoint to replay with (default: the one the run recorded)",
+    )
+    replay.add_argument(
+        "--high-checkpoint",
+        type=Path,
+        help="high-level checkpoint to replay with (default: the one the run recorded)",
+    )
+    replay.add_argument("--json", action="store_true", help="print only the summary, as JSON")
+    replay.set_defaults(func=_replay)
 
     calibrate = verbs.add_parser(
         "calibrate",
@@ -121,6 +157,10 @@ def _serials(text: str | None) -> dict[str, str]:
     return dict(pairs)
 
 
+SCRIPTED, TWIN_SEARCH = "scripted strategies", "twin search"
+"""The recorded sources of the policies that are not checkpoints."""
+
+
 def _policy(args: argparse.Namespace):
     from sadem.agents.checkpoint import load_low_level, require_level, shipped_low_level
     from sadem.agents.config import get_preset
@@ -130,7 +170,7 @@ def _policy(args: argparse.Namespace):
     if args.scripted + args.twin_search + (args.checkpoint is not None) > 1:
         raise ValueError("give one of --checkpoint, --scripted and --twin-search")
     if args.scripted:
-        return ScriptedPolicy(), None, "scripted strategies"
+        return ScriptedPolicy(), None, SCRIPTED
     if args.twin_search:
         from sadem.real.run import RunConfig
         from sadem.real.twin_policy import TwinPolicy
@@ -143,7 +183,7 @@ def _policy(args: argparse.Namespace):
             n_env_points=cfg.n_env_points,
             seed=args.seed,
         )
-        return policy, {"observe_stiffness": True}, "twin search"
+        return policy, {"observe_stiffness": True}, TWIN_SEARCH
     path = args.checkpoint or shipped_low_level("single")
     checkpoint = load_low_level(path)
     require_level(checkpoint, "low")
@@ -196,6 +236,7 @@ def _run(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
+    from sadem.real.high import load_high_level
     from sadem.real.run import CLOUDS, OperatorStop, RunConfig, run_episode, summarize
     from sadem.real.twin_policy import TwinPolicy
     from sadem.sim.objects import get_object
@@ -204,6 +245,7 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError(f"--clouds must be one of {list(CLOUDS)}, got {args.clouds!r}")
     obj = get_object(args.object)
     policy, observed, source = _policy(args)
+    high = load_high_level(args.high_checkpoint) if args.high_checkpoint is not None else None
     cfg = RunConfig(
         max_steps=1 if args.dry_run else args.max_steps, film=args.film, observe=args.observe
     )
@@ -211,8 +253,14 @@ def _run(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, **observed)
     cell = _cell(args, obj)
     log = (lambda line: None) if args.json else (lambda line: tqdm.write(line, file=sys.stderr))
+    if high is not None:
+        high.check_probe(cfg.probe)
     if not args.json:
-        print(f"sadem real run: {args.rig} cameras, {args.robot} arm, {source}", file=sys.stderr)
+        decider = f"high level {high.path}" if high is not None else "the stiffness rule"
+        print(
+            f"sadem real run: {args.rig} cameras, {args.robot} arm, {source}, {decider}",
+            file=sys.stderr,
+        )
     records = []
     interrupted = False
     try:
@@ -231,6 +279,8 @@ def _run(args: argparse.Namespace) -> int:
                     clouds=args.clouds,
                     cfg=cfg,
                     log=log,
+                    high=high,
+                    settings={"policy": source},
                 )
             except OperatorStop as stop:
                 # The arm is stopped and the episode written: summarise what ran.
@@ -246,12 +296,93 @@ def _run(args: argparse.Namespace) -> int:
         cell.close()
         if isinstance(policy, TwinPolicy):
             policy.close()
-    summary = summarize(records) | {"clouds": args.clouds, "policy": source}
+    summary = summarize(records) | {
+        "clouds": args.clouds,
+        "policy": source,
+        "high_checkpoint": high.path if high is not None else None,
+    }
     if interrupted:
         summary["interrupted"] = True
     print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
     # 130: the shell's code for a run ended by Ctrl-C.
     return 130 if interrupted else 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    require_twin()
+    from tqdm import tqdm
+
+    from sadem.real.replay import compare, episode_folders, load_episode, replay_episode
+    from sadem.real.run import summarize
+
+    folders = episode_folders(args.run_dir)
+    out = args.out if args.out is not None else Path(f"{args.run_dir}-replay")
+    for folder in folders:
+        if out.resolve() in (folder.resolve(), folder.parent.resolve()):
+            raise ValueError(
+                f"--out {out} would write over the recording in {folder.parent}: give "
+                "another folder"
+            )
+    # Refuse a folder without replay data before anything runs or is written.
+    settings = {folder: load_episode(folder)[1] for folder in folders}
+    log = (lambda line: None) if args.json else (lambda line: tqdm.write(line, file=sys.stderr))
+    lows: dict[str, object] = {}
+    highs: dict[str, object] = {}
+    records, differences = [], {}
+    for folder in tqdm(folders, desc="episodes", disable=args.json, file=sys.stderr):
+        recorded = settings[folder]
+        key = str(args.checkpoint) if args.checkpoint is not None else str(recorded["policy"])
+        if key not in lows:
+            lows[key] = _replay_policy(args.checkpoint, recorded["policy"], folder)
+        high = None
+        high_path = args.high_checkpoint or recorded.get("high_checkpoint")
+        if high_path is not None:
+            if str(high_path) not in highs:
+                from sadem.real.high import load_high_level
+
+                highs[str(high_path)] = load_high_level(high_path)
+            high = highs[str(high_path)]
+        record = replay_episode(folder, out, lows[key], high, log=log)
+        records.append(record)
+        result = compare(folder, out / folder.name)
+        if not result.same:
+            differences[result.episode] = result.difference
+        if not args.json:
+            same = "same records" if result.same else f"differs: {result.difference}"
+            print(f"{folder.name}: {same}", file=sys.stderr)
+    summary = summarize(records) | {
+        "replay_of": str(args.run_dir),
+        "out": str(out),
+        "same": len(records) - len(differences),
+        "differences": differences,
+    }
+    print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
+    return 0
+
+
+def _replay_policy(checkpoint: Path | None, recorded: str, folder: Path):
+    """The low-level policy to replay an episode with: ``checkpoint``, else the run's
+    (a checkpoint path, or the scripted strategies)."""
+    from sadem.agents.checkpoint import load_low_level, require_level
+    from sadem.policies.checkpoint import checkpoint_policy
+    from sadem.policies.scripted import ScriptedPolicy
+
+    if checkpoint is None and recorded == SCRIPTED:
+        return ScriptedPolicy()
+    if checkpoint is None and recorded == TWIN_SEARCH:
+        raise ValueError(
+            f"{folder} was run with --twin-search, whose searches a replay does not "
+            "repeat; replay it with --checkpoint PATH"
+        )
+    path = checkpoint if checkpoint is not None else Path(recorded)
+    if not path.exists():
+        raise FileNotFoundError(
+            f"{folder} was run with the low-level checkpoint {path}, which is not here: "
+            "give it with --checkpoint PATH"
+        )
+    loaded = load_low_level(path)
+    require_level(loaded, "low")
+    return checkpoint_policy(loaded.model)
 
 
 def _calibrate(args: argparse.Namespace) -> int:

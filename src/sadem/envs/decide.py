@@ -512,6 +512,12 @@ class NormalizedDecisions(gym.ActionWrapper):
         self.action_space = spaces.Box(low, high, dtype=np.float32)
 
     def action(self, action: np.ndarray) -> np.ndarray:
+        return self.denormalize(action)
+
+    @staticmethod
+    def denormalize(action: np.ndarray) -> np.ndarray:
+        """An action in these units as a Decide-v0 action ``(5,)`` (what :meth:`action`
+        gives the env)."""
         a = np.asarray(action, dtype=np.float64).reshape(-1).copy()
         if a.shape == (5,):
             a[1:4] = math.pi * (np.clip(a[1:4], -1.0, 1.0) + 1.0)

@@ -51,6 +51,7 @@ __all__ = [
     "Plane",
     "backproject",
     "fuse",
+    "fusion_from_views",
     "perceive",
     "segment",
 ]
@@ -206,6 +207,22 @@ def fuse(frames: Sequence[DepthFrame], calibration: Calibration, cfg: Perception
         views.append((camera.position, np.asarray(cloud.points)))
         fused += cloud
     return Fusion(fused.voxel_down_sample(cfg.voxel), tuple(views))
+
+
+def fusion_from_views(
+    views: Sequence[tuple[np.ndarray, np.ndarray]], cfg: PerceptionConfig
+) -> Fusion:
+    """The :class:`Fusion` of per-camera clouds already cropped and down-sampled
+    (``views``: camera position ``(3,)``, points ``(N_i, 3)``, as :func:`fuse` makes
+    them): fused and down-sampled again. A recorded capture's views give back the
+    capture (:mod:`sadem.real.tape`)."""
+    views = tuple(
+        (np.asarray(c, dtype=np.float64), np.asarray(p, dtype=np.float64).reshape(-1, 3))
+        for c, p in views
+    )
+    points = np.concatenate([p for _, p in views]) if views else np.zeros((0, 3))
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    return Fusion(cloud.voxel_down_sample(cfg.voxel), views)
 
 
 # -- segmentation ----------------------------------------------------------------------

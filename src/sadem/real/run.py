@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -63,20 +63,30 @@ import numpy as np
 
 from sadem.core.geometry import Pose, mat_to_quat
 from sadem.core.io import atomic_path, atomic_write_text
+from sadem.core.provenance import versions
 from sadem.core.types import ACTION_TYPES, check_choice
 from sadem.envs.base import WORLD_BOUND
 from sadem.envs.manipulate import SOFTNESS
 from sadem.policies.base import EpisodicPolicy, Policy
 from sadem.priors.poses import stable_poses
 from sadem.real.cameras import KINECT_NOISE, Calibration, CameraRig, SimRig
-from sadem.real.localization import follow, locate, symmetric_angle, symmetric_pose, symmetries
+from sadem.real.high import HighLevel, decide, decide_observation
+from sadem.real.localization import (
+    follow,
+    locate,
+    symmetric_angle,
+    symmetric_pose,
+    symmetries,
+)
 from sadem.real.perception import (
     FusedCloud,
     IcpDivergedError,
     IcpTracker,
     PerceptionConfig,
     PerceptionError,
-    perceive,
+    fuse,
+    fusion_from_views,
+    segment,
 )
 from sadem.real.planner import (
     ApproachPlan,
@@ -99,6 +109,7 @@ from sadem.real.robot import (
     bin_world,
 )
 from sadem.real.source import OBSERVE, draw_env_cloud, draw_object_cloud
+from sadem.real.tape import TAPE_FILE, Tape
 from sadem.real.ur5e import ToolConfig
 from sadem.sim.objects import ObjectSpec
 from sadem.sim.perception import CAMERAS, MeshSurfaceSource, SurfaceSamples, sample_surface
@@ -127,7 +138,9 @@ __all__ = [
     "EpisodeRecord",
     "HardwareCell",
     "RunConfig",
+    "Streams",
     "TwinCell",
+    "episode_settings",
     "run_episode",
     "summarize",
 ]
@@ -363,6 +376,9 @@ class EpisodeRecord:
     """What ended the episode early (:data:`STOPS`, or ``operator``); ``None``: nothing."""
     refused: int = 0
     """Contacts refused before motion (no collision-free approach), over all steps."""
+    decision: dict[str, Any] = field(default_factory=lambda: {"by": "stiffness rule"})
+    """Who decided target and strategy: the stiffness rule, or the high level (with its
+    plane point and action, :meth:`~sadem.real.high.Decision.record`)."""
     seconds: dict[str, float] = field(default_factory=dict)
 
 
@@ -373,6 +389,7 @@ def press(
     target: float,
     cfg: RunConfig,
     planner: ApproachPlanner | None = None,
+    tape: Tape | None = None,
 ) -> tuple[float, float]:
     """One guarded press into ``point`` ``(3,)`` (world) along ``-normal`` up to
     ``target`` N: the measured force (N) and the compression (m), the fingertip's
@@ -382,7 +399,9 @@ def press(
     ``contact_force``, a tenth of that, so that the force does not overshoot its target
     by much on a stiff object. With a ``planner`` (the object's model at its located
     pose), the way down to the press start is checked against object, panels and floor
-    first (:class:`~sadem.real.planner.ApproachRefused` before anything moves)."""
+    first (:class:`~sadem.real.planner.ApproachRefused` before anything moves). What
+    the arm measured goes on ``tape`` (:mod:`sadem.real.tape`)."""
+    tape = tape if tape is not None else Tape()
     robot, base, push = cell.robot, cell.base, cfg.push
     radius = planner.tool.radius if planner is not None else push.finger_radius
     tcp = base.point_to_base(point + radius * normal)
@@ -395,26 +414,30 @@ def press(
         Waypoint(start, push.approach_speed, "press start"),
     ]
     if planner is not None:
-        planner.check(robot.tcp_position(), approach)
-    robot.follow(approach)
-    zero = getattr(robot, "zero_force_sensor", None)
-    if zero is not None:
-        zero()
-    travel, touched, force = 0.0, None, 0.0
-    limit = cfg.probe.standoff + cfg.probe.max_depth
-    while travel < limit:
-        travel += cfg.press_step if touched is None else cfg.press_step / 10
-        robot.move_to(start + travel * down, speed=cfg.press_speed)
-        force = float(-robot.tcp_force() @ down)
-        if touched is None and force > cfg.contact_force:
-            touched = robot.tcp_position()
-        if force >= target:
-            break
-    # The travel past first contact as the arm measured it, not as it was commanded.
-    arm = 0.0 if touched is None else max(0.0, float((robot.tcp_position() - touched) @ down))
-    robot.move_to(start, speed=push.approach_speed)
-    robot.move_to(np.r_[start[:2], transit], speed=push.approach_speed)
-    return force, arm + cell.press_compression(force)
+        planner.check(tape.tcp(robot.tcp_position), approach)
+
+    def measure() -> tuple[float, float]:
+        robot.follow(approach)
+        zero = getattr(robot, "zero_force_sensor", None)
+        if zero is not None:
+            zero()
+        travel, touched, force = 0.0, None, 0.0
+        limit = cfg.probe.standoff + cfg.probe.max_depth
+        while travel < limit:
+            travel += cfg.press_step if touched is None else cfg.press_step / 10
+            robot.move_to(start + travel * down, speed=cfg.press_speed)
+            force = float(-robot.tcp_force() @ down)
+            if touched is None and force > cfg.contact_force:
+                touched = robot.tcp_position()
+            if force >= target:
+                break
+        # The travel past first contact as the arm measured it, not as it was commanded.
+        arm = 0.0 if touched is None else max(0.0, float((robot.tcp_position() - touched) @ down))
+        robot.move_to(start, speed=push.approach_speed)
+        robot.move_to(np.r_[start[:2], transit], speed=push.approach_speed)
+        return force, arm + cell.press_compression(force)
+
+    return tape.press(measure)
 
 
 def _probe(
@@ -424,6 +447,7 @@ def _probe(
     rng: np.random.Generator,
     cfg: RunConfig,
     planner: ApproachPlanner | None = None,
+    tape: Tape | None = None,
 ) -> tuple[float, np.ndarray, np.ndarray]:
     """Press the object ``T`` times: ``(k_s, clouds (T, N_t, 3), forces (T,))``. ``k_s``
     comes from the measured forces and compressions
@@ -445,7 +469,7 @@ def _probe(
         while queue:
             i = queue.pop(0)
             try:
-                force, delta = press(cell, points[i], normals[i], float(target), cfg, planner)
+                force, delta = press(cell, points[i], normals[i], float(target), cfg, planner, tape)
             except ApproachRefused as exc:
                 if not refusals:
                     # Drawn only when needed: a probe that is never refused keeps its draws.
@@ -525,12 +549,14 @@ def _decide(
 class _Eyes:
     """What the robot sees, step by step: the rig's fused capture with the object's pose
     from ICP (``clouds="twin"``; on hardware always), or the simulator's mesh samples
-    at the twin's true pose (``clouds="mesh"``)."""
+    at the twin's true pose (``clouds="mesh"``); what comes from the cell goes through
+    ``tape``. Each look draws its clouds from its own stream of ``streams``."""
 
     def __init__(
-        self, cell: Cell, obj: ObjectSpec, clouds: str, cfg: RunConfig, rng: np.random.Generator
+        self, cell: Cell, obj: ObjectSpec, clouds: str, cfg: RunConfig, streams: Streams, tape: Tape
     ):
-        self.cell, self.obj, self.clouds, self.cfg, self.rng = cell, obj, clouds, cfg, rng
+        self.cell, self.obj, self.clouds, self.cfg = cell, obj, clouds, cfg
+        self.streams, self.tape, self.looks = streams, tape, 0
         self.samples = sample_surface(obj)
         self.tracker = IcpTracker(self.samples, cameras=np.asarray(CAMERAS))
         self.mesh = MeshSurfaceSource(cfg.n_object_points, cfg.n_env_points, cfg.wall_fraction)
@@ -538,17 +564,24 @@ class _Eyes:
         self.labelling = np.eye(3)
 
     def _perceive(self) -> FusedCloud:
-        rig = self.cell.rig
-        self.capture = perceive(rig.capture(), rig.calibration, self.cfg.perception)
+        rig, cfg = self.cell.rig, self.cfg.perception
+        views = self.tape.views(lambda: fuse(rig.capture(), rig.calibration, cfg).views)
+        self.capture = segment(fusion_from_views(views, cfg), cfg)
         return self.capture
+
+    def _truth(self) -> Pose:
+        truth = self.tape.truth(self.cell.truth)
+        if truth is None:
+            raise ValueError("clouds='mesh' needs the twin's true pose; this cell has none")
+        return truth[0]
 
     def locate(self) -> tuple[Pose, np.ndarray, np.ndarray]:
         """The object's pose with no prior and its whole observed cloud, points and
         normals ``(M, 3)`` (for the probe's press points)."""
         if self.clouds == "mesh":
-            pose = self.cell.truth()[0]
+            pose = self._truth()
             _, points, normals = MeshSurfaceSource(1024).object_cloud(
-                self.samples, pose.pos, pose.rot, self.rng
+                self.samples, pose.pos, pose.rot, self.streams("locate")
             )
             return pose, points, normals
         cloud = self._perceive()
@@ -563,15 +596,16 @@ class _Eyes:
             self.tracker.reset(pose.pos, pose.quat)
 
     def _raw(self) -> Pose:
-        return self.cell.truth()[0] if self.clouds == "mesh" else Pose(*self.tracker.pose)
+        return self._truth() if self.clouds == "mesh" else Pose(*self.tracker.pose)
 
     def look(self) -> tuple[Pose, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Pose; the object points' sample indices ``(N_o,)``, points and normals
         ``(N_o, 3)``; env points ``(N_e, 3)`` and labels ``(N_e,)``: now, in the
         low-level policy's cloud sizes."""
-        cfg, rng = self.cfg, self.rng
+        cfg, rng = self.cfg, self.streams("look", self.looks)
+        self.looks += 1
         if self.clouds == "mesh":
-            truth = self.cell.truth()[0]
+            truth = self._truth()
             # The same labelling of the true pose as decided on (see relabel).
             pose = Pose(truth.pos, mat_to_quat(truth.rot @ self.labelling.T))
             idx, points, normals = self.mesh.object_cloud(self.samples, pose.pos, pose.rot, rng)
@@ -587,6 +621,33 @@ class _Eyes:
                 cloud, self.samples, pose.pos, pose.rot, cfg.n_object_points, rng
             )
         return pose, idx, points, normals, env_points, env_labels
+
+    def env_cloud(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` env points ``(n, 3)`` and labels ``(n,)`` of the last look (a
+        high-level agent's sizes): the capture's, or the twin's panels sampled."""
+        if self.capture is None:
+            source = MeshSurfaceSource(n_env_points=n, wall_fraction=self.cfg.wall_fraction)
+            return source.env_cloud(self.cell.panels, rng)
+        return draw_env_cloud(self.capture, n, self.cfg.wall_fraction, rng)
+
+
+STREAMS = ("locate", "probe", "look", "decide")
+"""The pipeline's random draws, each from its own stream (:class:`Streams`)."""
+
+
+class Streams:
+    """The random streams of episode ``seed``: ``streams(name, k)`` is a generator seeded
+    by (``seed``, ``name``, ``k``) alone, so that a replay draws, at every step, what
+    the run drew there, whatever else drew before."""
+
+    def __init__(self, seed: int) -> None:
+        if seed < 0:
+            raise ValueError(f"an episode's seed must be >= 0, got {seed}")
+        self.seed = int(seed)
+
+    def __call__(self, name: str, k: int = 0) -> np.random.Generator:
+        check_choice("stream", name, STREAMS)
+        return np.random.default_rng([self.seed, STREAMS.index(name), int(k)])
 
 
 class _Film:
@@ -632,8 +693,21 @@ def run_episode(
     clouds: str = "twin",
     cfg: RunConfig = RunConfig(),
     log: Callable[[str], None] = lambda line: None,
+    high: HighLevel | None = None,
+    tape: Tape | None = None,
+    settings: Mapping[str, Any] | None = None,
 ) -> EpisodeRecord:
     """Run one episode (module docstring) and write its folder under ``out``.
+
+    ``rng`` stages the twin's scene; the pipeline's own draws (the mesh clouds, the
+    press points, each look's cloud samples, the high level's grasp prior) come from
+    streams seeded by ``episode`` and the step (:class:`Streams`), and what the episode
+    read from the cell goes on a :class:`~sadem.real.tape.Tape`, written with the run's
+    settings (``settings``: the policies' provenance, added to the configs) to the
+    folder's ``replay.npz``; ``tape``, one loaded to play, replays a recorded episode
+    instead (:mod:`sadem.real.replay`). ``high``: a high-level agent decides the
+    target pose and strategy from the presses, the panels and the grasp prior
+    (:mod:`sadem.real.high`) instead of the stiffness rule.
 
     Each push's path is planned and checked first (:mod:`sadem.real.planner`, the
     object's model at its located pose, the panels where the capture fitted them); a
@@ -648,11 +722,16 @@ def run_episode(
     """
     check_choice("clouds", clouds, CLOUDS)
     twin = isinstance(cell, TwinCell)
-    if clouds == "mesh" and not twin:
+    tape = tape if tape is not None else Tape()
+    if clouds == "mesh" and not (twin or tape.playing):
         raise ValueError("clouds='mesh' needs the twin: hardware has no meshes to sample")
+    if high is not None:
+        high.check_probe(cfg.probe)
+    streams = Streams(episode)
     folder = out / f"episode_{episode:04d}"
     folder.mkdir(parents=True, exist_ok=True)
-    eyes = _Eyes(cell, obj, clouds, cfg, rng)
+    saved = episode_settings(cell, obj, episode, stiffness, clouds, cfg, high, settings)
+    eyes = _Eyes(cell, obj, clouds, cfg, streams, tape)
     samples, rotations = eyes.samples, symmetries(obj)
     film = _Film(cell, cfg.film_every) if cfg.film and twin else None
     if film is not None:
@@ -692,18 +771,40 @@ def run_episode(
         pose, cloud_points, cloud_normals = eyes.locate()
         _update(planner, pose, eyes, cell)
         t1 = time.perf_counter()
-        k_est, _, forces = _probe(cell, cloud_points, cloud_normals, rng, cfg, planner)
+        k_est, contact_clouds, forces = _probe(
+            cell, cloud_points, cloud_normals, streams("probe"), cfg, planner, tape
+        )
         t2 = time.perf_counter()
-        truth = cell.truth()
+        truth = tape.truth(cell.truth)
         record.k_s = truth[1] if truth is not None else float("nan")
         record.k_s_estimate = float(k_est)
         known = record.k_s if truth is not None else k_est
         record.stiffness = "rigid" if np.isinf(known) else "soft"
-        action_type = "poke" if np.isinf(k_est) else "flip"
         # The presses may have nudged the object: decide from where it lies now.
         pose, idx, points, normals, env_points, env_labels = eyes.look()
         _update(planner, pose, eyes, cell)
-        pose, target = _decide(obj, pose, rotations, cell.panels, action_type, cfg.task)
+        if high is None:
+            action_type = "poke" if np.isinf(k_est) else "flip"
+            pose, target = _decide(obj, pose, rotations, cell.panels, action_type, cfg.task)
+        else:
+            draw = streams("decide")
+            decided = decide(
+                high,
+                obj,
+                decide_observation(
+                    obj,
+                    pose,
+                    *eyes.env_cloud(high.n_env_points, draw),
+                    contact_clouds,
+                    forces,
+                    high.n_grasp_points,
+                    draw,
+                ),
+            )
+            action_type, target = decided.action_type, decided.target
+            # The labelling of the located pose that the target is nearest.
+            pose = symmetric_pose(samples.points, pose, target, rotations)
+            record.decision = decided.record()
         eyes.relabel(pose)
         record.action_type = action_type
         record.target_pos = target.pos.round(4).tolist()
@@ -733,7 +834,8 @@ def run_episode(
                 break
             action = np.asarray(low.act(obs), dtype=np.float64)
             options = candidates(low, obs, action, cfg.planner.max_candidates)
-            choice = _choose(options, points, normals, planner, cell.robot.tcp_position())
+            origin = tape.tcp(cell.robot.tcp_position)
+            choice = _choose(options, points, normals, planner, origin)
             record.refused += len(choice.refused)
             contact, normal = points[choice.index], normals[choice.index]
             current = entry = _step_entry(step, contact, normal, choice)
@@ -746,16 +848,17 @@ def run_episode(
             zero = getattr(cell.robot, "zero_force_sensor", None)
             if zero is not None:
                 zero()
-            motion = cell.robot.follow(choice.plan.waypoints)
+            waypoints = choice.plan.waypoints
+            motion = tape.motion(cell.robot.follow, waypoints)
             entry["peak_force"] = float(motion.peak_force)
             if motion.guarded is not None:
                 # The object did not give way: the push ends where the arm stopped.
                 entry["guarded"] = motion.waypoints[motion.guarded].label
                 way_out = planner.leave(
-                    cell.robot.tcp_position(), choice.direction, choice.plan.mode
+                    tape.tcp(cell.robot.tcp_position), choice.direction, choice.plan.mode
                 )
                 entry["waypoints"] += [_waypoint_entry(w) for w in way_out]
-                exit_motion = cell.robot.follow(way_out)
+                exit_motion = tape.motion(cell.robot.follow, way_out)
                 entry["peak_force"] = max(entry["peak_force"], float(exit_motion.peak_force))
             if film is not None:
                 film.snap()
@@ -765,7 +868,7 @@ def run_episode(
             entry["pose_pos"] = np.round(pose.pos, 5).tolist()
             entry["pose_quat"] = np.round(pose.quat, 5).tolist()
             if clouds == "twin" and truth is not None:
-                entry.update(_pose_error(pose, cell.truth()[0], rotations))
+                entry.update(_pose_error(pose, tape.truth(cell.truth)[0], rotations))
             step_seconds.append(time.perf_counter() - s0)
             entry["seconds"] = step_seconds[-1]
             lines.append(json.dumps(entry))
@@ -778,7 +881,7 @@ def run_episode(
         else:
             distance = mean_distance(samples.points, pose, target)
             record.estimated_success = bool(is_success(distance, pose, cfg.task))
-        truth = cell.truth()
+        truth = tape.truth(cell.truth)
         final = truth[0] if truth is not None else pose
         final = symmetric_pose(samples.points, final, target, rotations)
         record.final_distance = mean_distance(samples.points, final, target)
@@ -805,11 +908,46 @@ def run_episode(
         lines.append(json.dumps(current))
     record.seconds_per_step = float(np.mean(step_seconds)) if step_seconds else 0.0
     record.seconds["total"] = time.perf_counter() - started
+    tape.save(folder / TAPE_FILE, saved)
     atomic_write_text(folder / "steps.jsonl", "".join(line + "\n" for line in lines))
     atomic_write_text(folder / "episode.json", json.dumps(asdict(record), indent=2))
     if interrupted:
         raise OperatorStop(record)
     return record
+
+
+def episode_settings(
+    cell: Cell,
+    obj: ObjectSpec,
+    episode: int,
+    stiffness: str,
+    clouds: str,
+    cfg: RunConfig,
+    high: HighLevel | None,
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """What a replay needs to run an episode again, JSON-able: the episode's seed, the
+    object, the resolved :class:`RunConfig`, the cell's fixed geometry (panels, the
+    robot's base and home, the tool, the scene's constants), the high-level checkpoint,
+    the package versions, and ``extra`` (the low-level policy's provenance)."""
+    scene = getattr(cell, "scene_cfg", None)
+    return {
+        "episode": int(episode),
+        "object": obj.name,
+        "stiffness": stiffness,
+        "clouds": clouds,
+        "config": asdict(cfg),
+        "cell": {
+            "kind": type(cell).__name__,
+            "panels": [asdict(panel) for panel in cell.panels],
+            "base": asdict(cell.base),
+            "home": np.asarray(cell.robot.home_position, dtype=float).tolist(),
+            "tool": asdict(cell.tool),
+            "scene": asdict(scene) if scene is not None else None,
+        },
+        "high_checkpoint": high.path if high is not None else None,
+        "versions": versions(),
+    } | dict(extra or {})
 
 
 class OperatorStop(KeyboardInterrupt):
