@@ -28,7 +28,8 @@ point-to-plane ICP from the last pose.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -511,6 +512,11 @@ class IcpTracker:
     object merges with the floor plane and is never in the object cloud); the last
     stage's radius defines ``fitness``. A fit below ``min_fitness`` raises
     :class:`IcpDivergedError`; otherwise its pose initialises the next call.
+
+    ``threads``: Open3D's threads during a fit. Its parallel sums change the pose's last
+    bits from one call to the next on the same input; on one thread a fit is
+    reproducible to the bit, which a replay of a recorded run needs
+    (:mod:`sadem.real.tape`). ``None``: Open3D's own setting.
     """
 
     def __init__(
@@ -521,6 +527,7 @@ class IcpTracker:
         max_iterations: int = 30,
         min_fitness: float = 0.5,
         floor_clearance: float = 0.01,
+        threads: int | None = 1,
     ):
         self.model = model
         self.cameras = None if cameras is None else np.asarray(cameras, dtype=np.float64)
@@ -530,6 +537,9 @@ class IcpTracker:
         self.max_iterations = max_iterations
         self.min_fitness = min_fitness
         self.floor_clearance = floor_clearance
+        if threads is not None and threads < 1:
+            raise ValueError(f"threads must be >= 1 or None, got {threads}")
+        self.threads = threads
         self.pose: tuple[np.ndarray, np.ndarray] | None = None
 
     def reset(self, pos: np.ndarray, quat: np.ndarray) -> None:
@@ -562,12 +572,13 @@ class IcpTracker:
             max_iteration=self.max_iterations
         )
         result = None
-        for radius in self.max_distances:
-            source = self._expected(transform, cloud.floor)
-            result = o3d.pipelines.registration.registration_icp(
-                source, target, radius, transform, estimation, criteria
-            )
-            transform = np.asarray(result.transformation)
+        with _open3d_threads(self.threads):
+            for radius in self.max_distances:
+                source = self._expected(transform, cloud.floor)
+                result = o3d.pipelines.registration.registration_icp(
+                    source, target, radius, transform, estimation, criteria
+                )
+                transform = np.asarray(result.transformation)
         fitness, rmse = float(result.fitness), float(result.inlier_rmse)
         if fitness < self.min_fitness:
             raise IcpDivergedError(
@@ -589,3 +600,17 @@ class IcpTracker:
         if keep.sum() < 3:
             keep[:] = True
         return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.model.points[keep]))
+
+
+@contextlib.contextmanager
+def _open3d_threads(n: int | None) -> Iterator[None]:
+    """Run Open3D on ``n`` threads inside the block (``None``: as it is)."""
+    if n is None:
+        yield
+        return
+    before = o3d.utility.get_max_threads()
+    o3d.utility.set_max_threads(n)
+    try:
+        yield
+    finally:
+        o3d.utility.set_max_threads(before)
