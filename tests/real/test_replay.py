@@ -18,7 +18,7 @@ from sadem.real.high import decide, decide_observation, load_high_level
 from sadem.real.replay import compare, config_from_dict, replay_episode
 from sadem.real.robot import ForceLimitError, MotionReport, Waypoint
 from sadem.real.run import RunConfig, TwinCell, run_episode
-from sadem.real.tape import ReplayDiverged, Tape
+from sadem.real.tape import VIEW_STEP, ReplayDiverged, Tape
 from sadem.sim.objects import get_object
 from sadem.sim.rendering import RenderingUnavailable
 
@@ -102,10 +102,14 @@ def test_replay_refuses_to_write_over_the_recording(tmp_path, capsys):
 
 def test_a_tape_plays_back_what_it_recorded_and_stops_where_the_replay_departs(tmp_path):
     tape = Tape()
-    views = ((np.zeros(3), np.random.default_rng(0).normal(size=(5, 3))),)
+    cloud = np.random.default_rng(0).uniform(-0.3, 0.3, size=(5, 3))
+    views = ((np.zeros(3), cloud), (np.ones(3), cloud + 1.0))
     got = tape.views(lambda: views)
     assert got[0][1].dtype == np.float64
-    np.testing.assert_array_equal(got[0][1], views[0][1].astype(np.float32))
+    # The stored points, on their grid (the far cloud as float32), are what the run sees.
+    np.testing.assert_allclose(got[0][1], cloud, atol=VIEW_STEP / 2 + 1e-12)
+    np.testing.assert_array_equal(got[1][1], (cloud + 1.0).astype(np.float32))
+    assert tape.arrays["a1"].dtype == np.int16 and tape.arrays["a3"].dtype == np.float32
     assert tape.truth(lambda: None) is None
     waypoints = [Waypoint(np.ones(3), 0.1, "push end", guard=5.0)]
     report = tape.motion(lambda w: MotionReport(np.ones((1, 3)), 3.5, w, 0), waypoints)
@@ -119,7 +123,9 @@ def test_a_tape_plays_back_what_it_recorded_and_stops_where_the_replay_departs(t
     tape.save(tmp_path / "replay.npz", {"episode": 1})
     played, settings = Tape.load(tmp_path / "replay.npz")
     assert settings == {"episode": 1}
-    np.testing.assert_array_equal(played.views(lambda: ())[0][1], got[0][1])
+    for (c, p), (c0, p0) in zip(played.views(lambda: ()), got, strict=True):
+        np.testing.assert_array_equal(c, c0)
+        np.testing.assert_array_equal(p, p0)
     assert played.truth(lambda: (Pose(np.zeros(3), np.r_[1.0, 0, 0, 0]), 1.0)) is None
     again = played.motion(lambda w: MotionReport(np.zeros((1, 3))), waypoints)
     assert again.peak_force == 3.5 and again.waypoints[again.guarded].label == "push end"

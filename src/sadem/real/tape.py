@@ -5,8 +5,11 @@ fit) runs the same in a run and in its replay; only what comes from the world is
 the tape:
 
 * ``views``: each capture's per-camera clouds, cropped to the bin and down-sampled
-  (:attr:`~sadem.real.perception.Fusion.views`), float32 (the run itself goes on from
-  the float32 points, so a replay fuses and segments exactly what the run did);
+  (:attr:`~sadem.real.perception.Fusion.views`), on a grid of :data:`VIEW_STEP`
+  (20 um, seventy times finer than the Kinect's noise at the rig's range) as int16,
+  half the size of float32 (float32 where a cloud reaches beyond the int16 range,
+  +-0.65 m); the run itself goes on from the stored points, so a replay fuses and
+  segments exactly what the run did;
 * ``truth``: the twin's true pose and ``k_s`` (``None`` on hardware), where the
   episode asked for it (the ``mesh`` clouds, the scores);
 * ``tcp``: the TCP position where a path was planned from;
@@ -15,8 +18,8 @@ the tape:
 
 A read that raised (a force-limit stop, an unreachable waypoint, the operator's
 Ctrl-C) is recorded as its exception and raised again on playback. In a run, a read
-returns what the tape keeps of it (the float32 views), so the run and its replay see
-the same numbers.
+returns what the tape keeps of it (the views on their grid), so the run and its replay
+see the same numbers.
 """
 
 from __future__ import annotations
@@ -44,11 +47,13 @@ from sadem.real.robot import (
     Waypoint,
 )
 
-__all__ = ["FORMAT", "TAPE_FILE", "ReplayDiverged", "Tape"]
+__all__ = ["FORMAT", "TAPE_FILE", "VIEW_STEP", "ReplayDiverged", "Tape"]
 
 FORMAT = "sadem.real.tape/1"
 TAPE_FILE = "replay.npz"
 """The file of an episode folder that holds its tape and the run's settings."""
+VIEW_STEP = 2e-5
+"""The grid (m) a capture's points are stored on."""
 
 T = TypeVar("T")
 
@@ -99,19 +104,22 @@ class Tape:
         def encode(views: Sequence[tuple[np.ndarray, np.ndarray]]) -> dict[str, Any]:
             names = []
             for camera, points in views:
-                names.append(
-                    [
-                        self._array(np.asarray(camera, dtype=np.float64)),
-                        self._array(np.asarray(points, dtype=np.float32).reshape(-1, 3)),
-                    ]
-                )
+                points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+                grid = np.round(points / VIEW_STEP)
+                small = len(grid) == 0 or np.abs(grid).max() <= np.iinfo(np.int16).max
+                stored = grid.astype(np.int16) if small else points.astype(np.float32)
+                camera = np.asarray(camera, dtype=np.float64)
+                names.append([self._array(camera), self._array(stored)])
             return {"views": names}
 
+        def points(name: str) -> np.ndarray:
+            stored = self.arrays[name]
+            if stored.dtype == np.int16:
+                return stored.astype(np.float64) * VIEW_STEP
+            return stored.astype(np.float64)
+
         def decode(value: dict[str, Any]) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
-            return tuple(
-                (self.arrays[c].copy(), self.arrays[p].astype(np.float64))
-                for c, p in value["views"]
-            )
+            return tuple((self.arrays[c].copy(), points(p)) for c, p in value["views"])
 
         return self._read("views", read, encode, decode)
 
