@@ -342,7 +342,8 @@ def _replay(args: argparse.Namespace) -> int:
 
                 highs[str(high_path)] = load_high_level(high_path)
             high = highs[str(high_path)]
-        record = replay_episode(folder, out, lows[key], high, log=log)
+        source = str(args.checkpoint) if args.checkpoint is not None else None
+        record = replay_episode(folder, out, lows[key], high, log=log, source=source)
         records.append(record)
         result = compare(folder, out / folder.name)
         if not result.same:

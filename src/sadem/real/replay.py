@@ -25,7 +25,7 @@ from sadem.core.io import written_files
 from sadem.policies.base import Policy
 from sadem.real.high import HighLevel
 from sadem.real.robot import BaseFrame
-from sadem.real.run import EpisodeRecord, RunConfig, run_episode
+from sadem.real.run import EpisodeRecord, OperatorStop, RunConfig, run_episode
 from sadem.real.tape import TAPE_FILE, Tape
 from sadem.real.ur5e import ToolConfig
 from sadem.sim.objects import get_object
@@ -174,34 +174,37 @@ def replay_episode(
     low: Policy,
     high: HighLevel | None = None,
     log: Callable[[str], None] = lambda line: None,
+    source: str | None = None,
 ) -> EpisodeRecord:
     """Run the episode recorded in ``folder`` again on its tape and write its records
-    under ``out`` (``out/episode_NNNN/``, the recorded episode's number)."""
+    under ``out`` (``out/episode_NNNN/``, the recorded episode's number); ``source``:
+    where ``low`` came from (default: the policy the run recorded). A recording that
+    the operator stopped replays to the same stop."""
     tape, settings = load_episode(folder)
     cfg = config_from_dict(RunConfig, settings["config"])
-    extra = {k: v for k, v in settings.items() if k in ("policy", "replay_of")}
+    extra = {"policy": source if source is not None else settings.get("policy")}
     extra["replay_of"] = str(folder)
-    record = run_episode(
-        ReplayCell(settings),
-        get_object(settings["object"]),
-        low,
-        int(settings["episode"]),
-        np.random.default_rng(0),
-        out,
-        stiffness=settings["stiffness"],
-        clouds=settings["clouds"],
-        cfg=cfg,
-        log=log,
-        high=high,
-        tape=tape,
-        settings=extra,
-    )
-    if record.error is None and tape.left:
-        record.error = (
-            f"ReplayDiverged: the replay ended with {tape.left} of the run's reads left "
-            f"({tape.source})"
+    try:
+        return run_episode(
+            ReplayCell(settings),
+            get_object(settings["object"]),
+            low,
+            int(settings["episode"]),
+            np.random.default_rng(0),
+            out,
+            stiffness=settings["stiffness"],
+            clouds=settings["clouds"],
+            cfg=cfg,
+            log=log,
+            high=high,
+            tape=tape,
+            settings=extra,
         )
-    return record
+    except OperatorStop as stop:
+        if tape.left:
+            # Not the recorded stop: the user stopped the replay.
+            raise
+        return stop.record
 
 
 @dataclass(frozen=True)

@@ -906,6 +906,13 @@ def run_episode(
         # The step that was stopped: what it planned, refused and what stopped it.
         current["error"] = record.error
         lines.append(json.dumps(current))
+    if tape.left and record.error is None:
+        # The run read more than this replay asked for: they went different ways.
+        record.error = (
+            f"ReplayDiverged: the replay ended with {tape.left} of the run's reads left "
+            f"({tape.source})"
+        )
+        record.stop = "other"
     record.seconds_per_step = float(np.mean(step_seconds)) if step_seconds else 0.0
     record.seconds["total"] = time.perf_counter() - started
     tape.save(folder / TAPE_FILE, saved)
