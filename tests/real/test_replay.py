@@ -17,7 +17,7 @@ from sadem.policies import ScriptedPolicy
 from sadem.real.high import decide, decide_observation, load_high_level
 from sadem.real.replay import compare, config_from_dict, replay_episode
 from sadem.real.robot import ForceLimitError, MotionReport, Waypoint
-from sadem.real.run import RunConfig, TwinCell, run_episode
+from sadem.real.run import OperatorStop, RunConfig, TwinCell, run_episode
 from sadem.real.tape import VIEW_STEP, ReplayDiverged, Tape
 from sadem.sim.objects import get_object
 from sadem.sim.rendering import RenderingUnavailable
@@ -215,3 +215,44 @@ def test_a_checkpoint_of_the_wrong_kind_is_refused_as_the_high_level(tmp_path, c
     assert not list(tmp_path.iterdir())
     assert main([*argv, str(tmp_path / "missing.zip")]) == 2
     assert str(tmp_path / "missing.zip") in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "stop, kind",
+    [
+        (ForceLimitError("TCP force 45.0 N over the 40 N limit at 'contact'"), "force limit"),
+        (KeyboardInterrupt(), "operator"),
+    ],
+)
+def test_a_stopped_episode_replays_to_the_same_stop(stop, kind, tmp_path):
+    cell = TwinCell(get_object("box"), seed=0)
+    real_follow = cell.arm.follow
+
+    def stopped(waypoints):
+        if any(w.label == "contact" for w in waypoints):
+            raise stop
+        return real_follow(waypoints)
+
+    cell.arm.follow = stopped
+    cfg = RunConfig(max_steps=2)
+    try:
+        record = run_episode(
+            cell,
+            cell.obj,
+            ScriptedPolicy(),
+            6,
+            np.random.default_rng(6),
+            tmp_path / "run",
+            "rigid",
+            "mesh",
+            cfg,
+        )
+    except OperatorStop as interrupted:
+        record = interrupted.record
+    finally:
+        cell.close()
+    assert record.stop == kind
+    folder = tmp_path / "run" / "episode_0006"
+    again = replay_episode(folder, tmp_path / "replay", ScriptedPolicy())
+    assert (again.stop, again.error) == (record.stop, record.error)
+    assert compare(folder, tmp_path / "replay" / "episode_0006").same
