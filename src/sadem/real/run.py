@@ -26,7 +26,8 @@ One episode on a :class:`Cell` (the twin, :class:`TwinCell`, or hardware,
 5. **Decide.** Rigid -> poke, soft -> flip (the split that the paper's high-level agent
    learns, Table 2), and that strategy's suggested target pose
    (:func:`~sadem.tasks.decide.suggested_pose`) from the located pose and the bin's
-   panels.
+   panels; or, with a high-level agent, its decision from Decide-v0's observation of
+   the presses, the panels and the grasp prior (:mod:`sadem.real.high`).
 6. **Manipulate.** At most ``max_steps`` pushes: the observation of ``Manipulate-v0``'s
    contract (object cloud and normals, goal flow from the ICP pose to the target, the
    labelled env cloud), the low-level policy's action, its path planned and checked
@@ -45,8 +46,10 @@ perception gap alone.
 Every episode writes ``episode_NNNN/`` in the run folder: ``steps.jsonl`` (one record
 per step: ICP pose, fitness and error, the action, the contacts refused before it and
 why, the planned waypoints, the TCP's peak force, seconds; a stopped step's entry with
-the error), ``clouds_NN.npz`` (the fused capture and the observation) and,
-with ``film=True``, ``film.gif`` of the twin.
+the error), ``clouds_NN.npz`` (the fused capture and the observation), ``replay.npz`` (what the
+episode read from the cell and the run's settings, :mod:`sadem.real.tape`: what
+:mod:`sadem.real.replay` runs the episode again from) and, with ``film=True``,
+``film.gif`` of the twin.
 """
 
 from __future__ import annotations
@@ -71,13 +74,7 @@ from sadem.policies.base import EpisodicPolicy, Policy
 from sadem.priors.poses import stable_poses
 from sadem.real.cameras import KINECT_NOISE, Calibration, CameraRig, SimRig
 from sadem.real.high import HighLevel, decide, decide_observation
-from sadem.real.localization import (
-    follow,
-    locate,
-    symmetric_angle,
-    symmetric_pose,
-    symmetries,
-)
+from sadem.real.localization import follow, locate, symmetric_angle, symmetric_pose, symmetries
 from sadem.real.perception import (
     FusedCloud,
     IcpDivergedError,
