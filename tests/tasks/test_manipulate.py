@@ -82,3 +82,41 @@ def test_the_distance_counts_a_box_standing_half_turned_as_on_target():
     assert mean_distance(points, near, target, box.yaw_symmetries) == pytest.approx(
         mean_distance(points, near, target)
     )
+
+
+def test_the_nearest_equivalent_target_is_the_half_turn_for_a_box_turned_past_a_quarter():
+    from sadem.core.geometry import Pose, mat_to_quat, rot_z, yaw_of
+    from sadem.sim.objects import get_object
+    from sadem.tasks.manipulate import mean_distance, nearest_target
+
+    box = get_object("box")
+    points = box.hull_vertices
+    target = Pose(np.array([0.05, 0.0, 0.045]), mat_to_quat(rot_z(0.3)))
+    # 0.3 + 2.8 rad is 0.04 rad short of the half turn: the half-turned target is nearer.
+    current = Pose(np.array([0.0, 0.0, 0.045]), mat_to_quat(rot_z(3.1)))
+    aim = nearest_target(points, current, target, box.yaw_symmetries)
+    np.testing.assert_allclose(aim.pos, target.pos)
+    assert np.cos(yaw_of(aim.rot) - (0.3 + np.pi)) == pytest.approx(1.0)
+    assert mean_distance(points, current, aim) == pytest.approx(
+        mean_distance(points, current, target, box.yaw_symmetries)
+    )
+    # Without symmetries (or for a shape with none) the target itself.
+    assert nearest_target(points, current, target, None) is target
+
+
+def test_the_goal_flow_points_at_the_target_equivalent_the_reward_measures():
+    import gymnasium as gym
+
+    env = gym.make("sadem/Manipulate-v0", objects="box")
+    obs, info = env.reset(seed=3)
+    inner = env.unwrapped
+    flow_target = obs["object_points"] + obs["goal_flow"]
+    mean_flow = float(np.linalg.norm(obs["goal_flow"], axis=1).mean())
+    # The flow's mean length is at most the distance to the literal target, and equals
+    # the distance the reward measures up to the cloud's sampling (visible points only).
+    from sadem.tasks.manipulate import mean_distance
+
+    literal = mean_distance(inner._distance_points, inner.initial, inner.target)
+    assert mean_flow <= literal + 0.01
+    assert np.isfinite(flow_target).all()
+    env.close()

@@ -26,6 +26,7 @@ from sadem.tasks.manipulate import (
     TaskConfig,
     is_success,
     mean_distance,
+    nearest_target,
     sample_target,
     target_from_grid,
 )
@@ -551,7 +552,10 @@ class ManipulateEnv(BinEnv):
         idx, points, normals = self.source.object_cloud(
             samples, current.pos, current.rot, self.np_random
         )
-        goal = self._points_local[idx] @ self.target.rot.T + self.target.pos
+        # The flow points at the target's equivalent (under the shape's turns) nearest
+        # the object, which the reward and the success check measure against.
+        aim = nearest_target(self._distance_points, current, self.target, self._symmetries)
+        goal = self._points_local[idx] @ aim.rot.T + aim.pos
         self._obs_points, self._obs_normals = points, normals
         b = WORLD_BOUND
         obs = {

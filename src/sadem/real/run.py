@@ -127,7 +127,13 @@ from sadem.sim.stiffness import (
     torque_correction,
 )
 from sadem.tasks.decide import suggested_pose
-from sadem.tasks.manipulate import TaskConfig, is_success, mean_distance, sample_initial
+from sadem.tasks.manipulate import (
+    TaskConfig,
+    is_success,
+    mean_distance,
+    nearest_target,
+    sample_initial,
+)
 
 __all__ = [
     "CLOUDS",
@@ -820,7 +826,7 @@ def run_episode(
                 idx,
                 points,
                 normals,
-                target,
+                nearest_target(samples.points, pose, target, obj.yaw_symmetries),
                 env_points,
                 env_labels,
                 action_type,

@@ -170,6 +170,25 @@ def target_from_grid(obj: ObjectSpec, x: float, y: float, theta: float) -> Pose:
     return Pose(np.array([x, y, rest_height(obj, rot_z(theta))]), mat_to_quat(rot_z(theta)))
 
 
+def _turns(symmetries: np.ndarray) -> np.ndarray:
+    """``(S, 3, 3)`` rotations about z by each angle of ``symmetries``."""
+    c, s = np.cos(symmetries), np.sin(symmetries)
+    turns = np.zeros((len(symmetries), 3, 3))
+    turns[:, 0, 0], turns[:, 0, 1], turns[:, 1, 0], turns[:, 1, 1] = c, -s, s, c
+    turns[:, 2, 2] = 1.0
+    return turns
+
+
+def _equivalent_distances(
+    points: np.ndarray, current: Pose, target: Pose, symmetries: np.ndarray
+) -> np.ndarray:
+    """``(S,)`` mean point distances from ``current`` to each equivalent target: the
+    target's rotation after each turn of ``symmetries`` in the object frame."""
+    a = points @ current.rot.T + current.pos
+    b = np.einsum("ij,sjk,mk->smi", target.rot, _turns(symmetries), points) + target.pos
+    return np.linalg.norm(a[None] - b, axis=2).mean(axis=1)
+
+
 def mean_distance(
     points: np.ndarray, current: Pose, target: Pose, symmetries: np.ndarray | None = None
 ) -> float:
@@ -179,17 +198,23 @@ def mean_distance(
     :attr:`~sadem.sim.objects.ObjectSpec.yaw_symmetries`), the distance to the nearest
     of the target's equivalent poses: a box that stands half-turned on its target is
     on it."""
-    a = points @ current.rot.T + current.pos
     if symmetries is None or len(symmetries) <= 1:
+        a = points @ current.rot.T + current.pos
         b = points @ target.rot.T + target.pos
         return float(np.linalg.norm(a - b, axis=1).mean())
-    c, s = np.cos(symmetries), np.sin(symmetries)
-    turns = np.zeros((len(symmetries), 3, 3))
-    turns[:, 0, 0], turns[:, 0, 1], turns[:, 1, 0], turns[:, 1, 1] = c, -s, s, c
-    turns[:, 2, 2] = 1.0
-    # Equivalent targets: the target's rotation after each turn in the object frame.
-    b = np.einsum("ij,sjk,mk->smi", target.rot, turns, points) + target.pos
-    return float(np.linalg.norm(a[None] - b, axis=2).mean(axis=1).min())
+    return float(_equivalent_distances(points, current, target, symmetries).min())
+
+
+def nearest_target(
+    points: np.ndarray, current: Pose, target: Pose, symmetries: np.ndarray | None
+) -> Pose:
+    """The equivalent of ``target`` (under ``symmetries``, as :func:`mean_distance`
+    takes them) nearest ``current``: the pose whose points the goal flow points at, so
+    that the observation aims where the reward and the success check measure."""
+    if symmetries is None or len(symmetries) <= 1:
+        return target
+    best = int(np.argmin(_equivalent_distances(points, current, target, symmetries)))
+    return Pose(target.pos.copy(), mat_to_quat(target.rot @ _turns(symmetries)[best]))
 
 
 def is_success(distance: float, current: Pose, cfg: TaskConfig) -> bool:
