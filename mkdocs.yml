@@ -60,7 +60,9 @@ nav:
       - Results: results.md
       - Evaluation grid report: report.md
       - Experiment history: history.md
-  - The real robot: real-robot.md
+  - The real robot:
+      - The pipeline and its twin: real-robot.md
+      - Running it on hardware: hardware.md
   - Benchmarks: benchmarks.md
   - API reference:
       - sadem.core: api/core.md

@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from sadem.cli.args import positive_int
+from sadem.cli.args import open_rerun, positive_int
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -89,6 +89,15 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--max-steps", type=positive_int, default=10, help="pushes per episode")
     run.add_argument("--film", action="store_true", help="a GIF of the twin per episode")
     run.add_argument(
+        "--rerun",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="record the episodes in a Rerun recording FILE.rrd (the viz extra): clouds, "
+        "critic scores, the target, the chosen point and push, the arm's planned path, "
+        "the outcome",
+    )
+    run.add_argument(
         "--out", type=Path, default=Path("runs/real"), help="run folder (episodes are added)"
     )
     run.add_argument("--json", action="store_true", help="print only the summary, as JSON")
@@ -117,6 +126,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--high-checkpoint",
         type=Path,
         help="high-level checkpoint to replay with (default: the one the run recorded)",
+    )
+    replay.add_argument(
+        "--rerun",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="record the replayed episodes in a Rerun recording FILE.rrd (the viz extra)",
     )
     replay.add_argument("--json", action="store_true", help="print only the summary, as JSON")
     replay.set_defaults(func=_replay)
@@ -251,7 +267,14 @@ def _run(args: argparse.Namespace) -> int:
     )
     if observed is not None:
         cfg = dataclasses.replace(cfg, **observed)
-    cell = _cell(args, obj)
+    # Before the cell: without the viz extra the run stops here, before anything moves.
+    recording = open_rerun(args.rerun, policy)
+    try:
+        cell = _cell(args, obj)
+    except BaseException:
+        if recording is not None:
+            recording.close()
+        raise
     log = (lambda line: None) if args.json else (lambda line: tqdm.write(line, file=sys.stderr))
     if high is not None:
         high.check_probe(cfg.probe)
@@ -267,6 +290,8 @@ def _run(args: argparse.Namespace) -> int:
         bar = tqdm(range(args.episodes), desc="episodes", disable=args.json, file=sys.stderr)
         for k in bar:
             seed = args.seed + k
+            if recording is not None:
+                recording.episode(k)
             try:
                 record = run_episode(
                     cell,
@@ -281,14 +306,19 @@ def _run(args: argparse.Namespace) -> int:
                     log=log,
                     high=high,
                     settings={"policy": source},
+                    on_push=recording.on_push if recording is not None else None,
                 )
             except OperatorStop as stop:
                 # The arm is stopped and the episode written: summarise what ran.
                 records.append(stop.record)
+                if recording is not None:
+                    recording.end_record(stop.record)
                 interrupted = True
                 print(f"sadem real run: {stop.record.error}", file=sys.stderr)
                 break
             records.append(record)
+            if recording is not None:
+                recording.end_record(record)
             if record.error is not None and args.rig == "kinect":
                 print(f"sadem real run: stopped: {record.error}", file=sys.stderr)
                 break
@@ -296,6 +326,8 @@ def _run(args: argparse.Namespace) -> int:
         cell.close()
         if isinstance(policy, TwinPolicy):
             policy.close()
+        if recording is not None:
+            recording.close()
     summary = summarize(records) | {
         "clouds": args.clouds,
         "policy": source,
@@ -303,6 +335,8 @@ def _run(args: argparse.Namespace) -> int:
     }
     if interrupted:
         summary["interrupted"] = True
+    if recording is not None:
+        summary["recording"] = str(recording.path)
     print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
     # 130: the shell's code for a run ended by Ctrl-C.
     return 130 if interrupted else 0
@@ -329,34 +363,51 @@ def _replay(args: argparse.Namespace) -> int:
     lows: dict[str, object] = {}
     highs: dict[str, object] = {}
     records, differences = [], {}
-    for folder in tqdm(folders, desc="episodes", disable=args.json, file=sys.stderr):
-        recorded = settings[folder]
-        key = str(args.checkpoint) if args.checkpoint is not None else str(recorded["policy"])
-        if key not in lows:
-            lows[key] = _replay_policy(args.checkpoint, recorded["policy"], folder)
-        high = None
-        high_path = args.high_checkpoint or recorded.get("high_checkpoint")
-        if high_path is not None:
-            if str(high_path) not in highs:
-                from sadem.real.high import load_high_level
+    recording = open_rerun(args.rerun)
+    try:
+        for k, folder in enumerate(
+            tqdm(folders, desc="episodes", disable=args.json, file=sys.stderr)
+        ):
+            recorded = settings[folder]
+            key = str(args.checkpoint) if args.checkpoint is not None else str(recorded["policy"])
+            if key not in lows:
+                lows[key] = _replay_policy(args.checkpoint, recorded["policy"], folder)
+            high = None
+            high_path = args.high_checkpoint or recorded.get("high_checkpoint")
+            if high_path is not None:
+                if str(high_path) not in highs:
+                    from sadem.real.high import load_high_level
 
-                highs[str(high_path)] = load_high_level(high_path)
-            high = highs[str(high_path)]
-        source = str(args.checkpoint) if args.checkpoint is not None else None
-        record = replay_episode(folder, out, lows[key], high, log=log, source=source)
-        records.append(record)
-        result = compare(folder, out / folder.name)
-        if not result.same:
-            differences[result.episode] = result.difference
-        if not args.json:
-            same = "same records" if result.same else f"differs: {result.difference}"
-            print(f"{folder.name}: {same}", file=sys.stderr)
+                    highs[str(high_path)] = load_high_level(high_path)
+                high = highs[str(high_path)]
+            source = str(args.checkpoint) if args.checkpoint is not None else None
+            on_push = None
+            if recording is not None:
+                recording.episode(k)
+                recording.policy, on_push = lows[key], recording.on_push
+            record = replay_episode(
+                folder, out, lows[key], high, log=log, source=source, on_push=on_push
+            )
+            if recording is not None:
+                recording.end_record(record)
+            records.append(record)
+            result = compare(folder, out / folder.name)
+            if not result.same:
+                differences[result.episode] = result.difference
+            if not args.json:
+                same = "same records" if result.same else f"differs: {result.difference}"
+                print(f"{folder.name}: {same}", file=sys.stderr)
+    finally:
+        if recording is not None:
+            recording.close()
     summary = summarize(records) | {
         "replay_of": str(args.run_dir),
         "out": str(out),
         "same": len(records) - len(differences),
         "differences": differences,
     }
+    if recording is not None:
+        summary["recording"] = str(recording.path)
     print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
     return 0
 

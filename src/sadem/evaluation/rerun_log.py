@@ -1,4 +1,5 @@
-"""Episodes as Rerun recordings (``sadem eval low --rerun FILE``, ``sadem demo --rerun FILE``).
+"""Episodes as Rerun recordings (``sadem eval low --rerun FILE``, ``sadem demo --rerun FILE``,
+``sadem real run --rerun FILE``).
 
 Needs the ``viz`` extra (``rerun-sdk``). One recording holds the episodes, each under its
 own entity root ``episode_<i>``, on the timeline ``step``. Every step logs, before the
@@ -14,8 +15,13 @@ action is executed:
 * ``caption``: the frame caption of the films (object, stiffness, strategy, step,
   distance).
 
-The last step of an episode also logs its outcome in ``caption``. A recording opens in
-the Rerun viewer (``rerun FILE``) and reads back with ``rerun.chunk.RrdReader``.
+The last step of an episode also logs its outcome in ``caption``. The real pipeline
+(:func:`sadem.real.run.run_episode`, ``on_push``) logs the same entities through
+:meth:`RerunLog.on_push`, with ``gripper`` the arm's planned TCP path for the push (the
+approach planner's waypoints, converted from the robot's base frame to the world frame of
+the clouds), and its outcome, with what stopped it, through :meth:`RerunLog.end_record`.
+A recording opens in the Rerun viewer (``rerun FILE``) and reads back with
+``rerun.chunk.RrdReader``.
 """
 
 from __future__ import annotations
@@ -92,6 +98,26 @@ class RerunLog:
 
     def on_action(self, step: int, obs: dict, action: np.ndarray, info: dict) -> None:
         """Log the state ``obs`` at ``step`` and the ``action`` about to be taken."""
+        points = np.asarray(obs["object_points"], np.float32)
+        index = int(np.clip(round(float(action[0])), 0, len(points) - 1))
+        direction = np.asarray(action[1:4], np.float64)
+        normal = np.asarray(obs["object_normals"][index], np.float64)
+        path = push_path(points[index], normal, direction)
+        self.on_push(step, obs, index, direction, path, info)
+
+    def on_push(
+        self,
+        step: int,
+        obs: dict,
+        index: int,
+        direction: np.ndarray,
+        path: np.ndarray,
+        info: dict,
+    ) -> None:
+        """Log the state ``obs`` at ``step`` and the push about to be made at object point
+        ``index`` along ``direction`` ``(3,)``, with ``path`` ``(n, 3)`` (world frame) as
+        the gripper's path; ``info`` names the episode for the caption (``object``,
+        ``stiffness``, ``k_s``, ``action_type``, ``distance``)."""
         rr, log = self._rr, self._stream.log
         self._stream.set_time("step", sequence=int(step))
         points = np.asarray(obs["object_points"], np.float32)
@@ -104,12 +130,10 @@ class RerunLog:
         log(f"{self._root}/env", rr.Points3D(obs["env_points"], colors=env_colors))
         target = points + np.asarray(obs["goal_flow"], np.float32)
         log(f"{self._root}/target", rr.Points3D(target, colors=[[240, 80, 60]]))
-        index = int(np.clip(round(float(action[0])), 0, len(points) - 1))
-        point, direction = points[index], np.asarray(action[1:4], np.float64)
-        normal = np.asarray(obs["object_normals"][index], np.float64)
+        point, direction = points[index], np.asarray(direction, np.float64)
         log(f"{self._root}/chosen", rr.Points3D([point], radii=0.006, colors=[[255, 0, 0]]))
         log(f"{self._root}/push", rr.Arrows3D(origins=[point], vectors=[0.06 * direction]))
-        log(f"{self._root}/gripper", rr.LineStrips3D([push_path(point, normal, direction)]))
+        log(f"{self._root}/gripper", rr.LineStrips3D([np.asarray(path, np.float32)]))
         log(f"{self._root}/caption", rr.TextDocument(caption(info, step + 1, info["distance"])))
 
     def end(self, result: EpisodeResult) -> None:
@@ -120,6 +144,22 @@ class RerunLog:
             outcome = "object lost"
         self._stream.set_time("step", sequence=result.steps)
         text = caption(final, result.steps, final["distance"], outcome)
+        self._stream.log(f"{self._root}/caption", self._rr.TextDocument(text))
+
+    def end_record(self, record: Any) -> None:
+        """Log how a real episode ended (:class:`~sadem.real.run.EpisodeRecord`), at the
+        step after its last: success or failure, or what stopped it and why."""
+        outcome = "success" if record.success else "failed"
+        if record.stop is not None:
+            outcome = f"stopped ({record.stop}): {record.error}"
+        info = {
+            "object": record.object,
+            "stiffness": record.stiffness or "not probed",
+            "k_s": record.k_s if np.isfinite(record.k_s) else record.k_s_estimate,
+            "action_type": record.action_type or "undecided",
+        }
+        self._stream.set_time("step", sequence=record.steps)
+        text = caption(info, record.steps, record.final_distance, outcome)
         self._stream.log(f"{self._root}/caption", self._rr.TextDocument(text))
 
     def record(

@@ -25,7 +25,7 @@ from sadem.core.io import written_files
 from sadem.policies.base import Policy
 from sadem.real.high import HighLevel
 from sadem.real.robot import BaseFrame
-from sadem.real.run import EpisodeRecord, OperatorStop, RunConfig, run_episode
+from sadem.real.run import EpisodeRecord, OperatorStop, PushHook, RunConfig, run_episode
 from sadem.real.tape import TAPE_FILE, Tape
 from sadem.real.ur5e import ToolConfig
 from sadem.sim.objects import get_object
@@ -175,11 +175,13 @@ def replay_episode(
     high: HighLevel | None = None,
     log: Callable[[str], None] = lambda line: None,
     source: str | None = None,
+    on_push: PushHook | None = None,
 ) -> EpisodeRecord:
     """Run the episode recorded in ``folder`` again on its tape and write its records
     under ``out`` (``out/episode_NNNN/``, the recorded episode's number); ``source``:
-    where ``low`` came from (default: the policy the run recorded). A recording that
-    the operator stopped replays to the same stop."""
+    where ``low`` came from (default: the policy the run recorded); ``on_push``: as
+    :func:`~sadem.real.run.run_episode`'s. A recording that the operator stopped replays
+    to the same stop."""
     tape, settings = load_episode(folder)
     cfg = config_from_dict(RunConfig, settings["config"])
     extra = {"policy": source if source is not None else settings.get("policy")}
@@ -199,6 +201,7 @@ def replay_episode(
             high=high,
             tape=tape,
             settings=extra,
+            on_push=on_push,
         )
     except OperatorStop as stop:
         if tape.left:

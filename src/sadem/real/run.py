@@ -134,6 +134,7 @@ __all__ = [
     "Cell",
     "EpisodeRecord",
     "HardwareCell",
+    "PushHook",
     "RunConfig",
     "Streams",
     "TwinCell",
@@ -144,6 +145,16 @@ __all__ = [
 
 CLOUDS = ("twin", "mesh")
 """Where the twin's observations come from: its cameras (fused, ICP) or the meshes."""
+
+PushHook = Callable[[int, dict[str, Any], int, np.ndarray, np.ndarray, dict[str, Any]], None]
+"""What :func:`run_episode` calls at each step before the push moves:
+``(step, obs, index, direction, path, info)``: the policy's observation, the object point
+pushed at (an index into ``obs["object_points"]``) and the push direction, the planned
+TCP waypoints ``(n, 3)`` (empty when every contact was refused), and ``info`` (``object``,
+``stiffness``, ``k_s``, ``action_type`` and the estimated ``distance`` to the target).
+Everything is in the world frame of the clouds: the planner's waypoints, planned in the
+robot's base frame, are converted with :meth:`BaseFrame.point_to_world
+<sadem.real.robot.BaseFrame.point_to_world>`."""
 
 
 TWIN_PUSH = PushConfig.from_primitive(PrimitiveConfig(), approach_speed=0.2)
@@ -693,6 +704,7 @@ def run_episode(
     high: HighLevel | None = None,
     tape: Tape | None = None,
     settings: Mapping[str, Any] | None = None,
+    on_push: PushHook | None = None,
 ) -> EpisodeRecord:
     """Run one episode (module docstring) and write its folder under ``out``.
 
@@ -716,6 +728,9 @@ def run_episode(
     it is; the record's ``error`` says what happened (the interrupted step's entry is
     written too), and the episode counts as failed. An operator's Ctrl-C stops the arm,
     writes the episode the same way and raises :class:`OperatorStop` with its record.
+
+    ``on_push`` (e.g. :meth:`sadem.evaluation.rerun_log.RerunLog.on_push`) sees every
+    step before its push moves anything, a refused one too (:data:`PushHook`).
     """
     check_choice("clouds", clouds, CLOUDS)
     twin = isinstance(cell, TwinCell)
@@ -837,6 +852,18 @@ def run_episode(
             record.refused += len(choice.refused)
             contact, normal = points[choice.index], normals[choice.index]
             current = entry = _step_entry(step, contact, normal, choice)
+            if on_push is not None:
+                plan = choice.plan.waypoints if choice.plan is not None else []
+                path = cell.base.point_to_world(np.array([w.position for w in plan]).reshape(-1, 3))
+                k_s = record.k_s if np.isfinite(record.k_s) else k_est
+                info = {
+                    "object": obj.name,
+                    "stiffness": record.stiffness,
+                    "k_s": k_s,
+                    "action_type": action_type,
+                    "distance": distance,
+                }
+                on_push(step, obs, choice.index, choice.direction, path, info)
             if choice.plan is None:
                 raise ApproachRefused(
                     f"step {step}: none of the policy's {len(choice.refused)} best contacts "
