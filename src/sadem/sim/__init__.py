@@ -1,5 +1,6 @@
 """The MuJoCo world only: the bin scene and gripper (:mod:`~sadem.sim.scene`), the object
-catalog and user meshes (:mod:`~sadem.sim.objects`), the soft-object model
+catalog and user meshes (:mod:`~sadem.sim.objects`) with their convex parts
+(:mod:`~sadem.sim.decompose`), the soft-object model
 (:mod:`~sadem.sim.stiffness`), the two skills, the push primitive
 (:mod:`~sadem.sim.primitive`) and press probing (:mod:`~sadem.sim.probing`), point-cloud
 perception (:mod:`~sadem.sim.perception`) and the per-object scene cache

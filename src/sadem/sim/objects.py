@@ -17,7 +17,8 @@ Groups and named sets (Fig. 6(c)):
 User meshes: :func:`from_mesh` loads an OBJ or STL file (materials and textures are
 ignored), scales it so that its largest bounding-box side is ``size`` metres (or by
 ``unit_scale`` if given), moves its centre of mass to the origin, and splits it into
-convex parts with CoACD unless it is already convex. The result is an
+convex parts (:mod:`sadem.sim.decompose`: its convex hull when that is within
+tolerance of it, else CoACD within a time budget). The result is an
 :class:`ObjectSpec` usable wherever a catalog name is.
 """
 
@@ -26,8 +27,7 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
-import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import metadata
 from pathlib import Path
@@ -37,6 +37,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from sadem.core.io import atomic_path, cache_dir
+from sadem.sim.decompose import Decomposition, DecompositionResult, decompose
 
 GROUPS = ("cuboid", "cylinder", "unseen", "user")
 
@@ -358,28 +359,6 @@ def resolve_objects(objects: str | ObjectSpec | list | tuple) -> tuple[ObjectSpe
     raise ValueError(f"objects must be a set name, a list of names or ObjectSpecs, got {objects!r}")
 
 
-@dataclass(frozen=True)
-class Decomposition:
-    """CoACD's settings for a non-convex mesh: quality against time.
-
-    ``max_convex_hulls`` caps the parts; ``threshold`` is the concavity allowed per part
-    (smaller: more, tighter parts, slower); ``mcts_iterations`` and ``resolution`` are
-    CoACD's search effort and surface sampling (lower: faster, coarser). The defaults
-    are CoACD's own but for the part cap.
-    """
-
-    max_convex_hulls: int = 8
-    threshold: float = 0.05
-    mcts_iterations: int = 150
-    resolution: int = 2000
-
-    def __post_init__(self) -> None:
-        if self.max_convex_hulls < 1 or self.mcts_iterations < 1 or self.resolution < 1:
-            raise ValueError(f"decomposition settings must be positive, got {self}")
-        if not 0.0 < self.threshold <= 1.0:
-            raise ValueError(f"decomposition threshold must be in (0, 1], got {self.threshold}")
-
-
 def from_mesh(
     path: str | Path,
     name: str | None = None,
@@ -387,16 +366,18 @@ def from_mesh(
     size: float = 0.15,
     unit_scale: float | None = None,
     mass: float = 0.3,
-    decomposition: Decomposition = Decomposition(),
+    decomposition: Decomposition | None = None,
     progress: bool = True,
 ) -> ObjectSpec:
     """Load a real-world OBJ or STL mesh as an object.
 
     The mesh's own +z is taken as its graspable (canonical) z axis. Materials and
-    textures are ignored. A non-convex mesh is split into convex parts by CoACD (seconds
-    to minutes); the parts are cached on disk (``$SADEM_CACHE/meshes``), keyed by the
-    file's content, the scale and the decomposition settings, so a second import of
-    the same file, in any process, takes milliseconds.
+    textures are ignored. A mesh within ``decomposition.convex_tolerance`` of its convex
+    hull is that hull (well under a second); any other is split into convex parts by
+    CoACD within ``decomposition.time_budget_s`` (:func:`sadem.sim.decompose.decompose`).
+    The parts are cached on disk (``$SADEM_CACHE/meshes``), keyed by the file's
+    content, the scale and every decomposition setting, so a second import of the same
+    file, in any process, takes milliseconds.
 
     Args:
         path: an ``.obj`` or ``.stl`` file.
@@ -405,12 +386,16 @@ def from_mesh(
             (ignored when ``unit_scale`` is given).
         unit_scale: multiply coordinates by this instead (e.g. 0.001 for millimetres).
         mass: mass in kg.
-        decomposition: CoACD's settings for non-convex meshes.
-        progress: say on stderr when a decomposition starts and how long it took.
+        decomposition: how a non-convex mesh is split into convex parts (default
+            ``Decomposition()``).
+        progress: a progress bar on stderr, and a line when a decomposition starts
+            and when it ends (its parts, route and time).
 
     Raises:
         FileNotFoundError: the file does not exist.
-        ValueError: the file cannot be read as a mesh, is empty or degenerate.
+        ValueError: the file cannot be read as a mesh, is empty or degenerate, or
+            ``size``, ``unit_scale`` or ``mass`` is not a positive number.
+        TypeError: ``decomposition`` is not a :class:`Decomposition`.
     """
     path = Path(path)
     if not path.is_file():
@@ -419,6 +404,14 @@ def from_mesh(
         raise ValueError(f"mesh file {path} must be .obj or .stl")
     if not mass > 0:
         raise ValueError(f"mass must be > 0, got {mass}")
+    if unit_scale is not None and not (unit_scale > 0 and np.isfinite(unit_scale)):
+        raise ValueError(f"unit_scale must be a finite number > 0, got {unit_scale!r}")
+    if unit_scale is None and not (size > 0 and np.isfinite(size)):
+        raise ValueError(f"size must be a finite number of metres > 0, got {size!r}")
+    if decomposition is not None and not isinstance(decomposition, Decomposition):
+        raise TypeError(
+            f"decomposition must be a sadem.sim.decompose.Decomposition, got {decomposition!r}"
+        )
     try:
         loaded = trimesh.load(path, force="mesh", skip_materials=True, process=True)
     except Exception as exc:  # trimesh raises many exception types for corrupt files
@@ -434,21 +427,25 @@ def from_mesh(
     scale = unit_scale if unit_scale is not None else size / extent
     mesh = trimesh.Trimesh(vertices=verts * scale, faces=loaded.faces, process=True)
 
-    hull = mesh.convex_hull
-    is_convex = mesh.is_watertight and mesh.volume >= 0.98 * hull.volume
-    if is_convex:
-        parts = [Part("mesh", vertices=np.asarray(hull.vertices))]
+    if _is_convex(mesh):
+        parts = [Part("mesh", vertices=np.asarray(mesh.convex_hull.vertices))]
     else:
-        hulls = _cached_decomposition(path, scale, mesh, decomposition, progress)
+        settings = decomposition if decomposition is not None else Decomposition()
+        hulls = _cached_decomposition(path, scale, mesh, settings, progress)
         parts = [Part("mesh", vertices=v) for v in hulls]
     return _centered(name or path.stem, "user", parts, mass)
+
+
+def _is_convex(mesh: trimesh.Trimesh) -> bool:
+    """Closed and as large as its hull: no decomposition, nothing to cache."""
+    return bool(mesh.is_watertight and mesh.volume >= (1.0 - 1e-6) * mesh.convex_hull.volume)
 
 
 def _cached_decomposition(
     path: Path, scale: float, mesh: trimesh.Trimesh, settings: Decomposition, progress: bool
 ) -> list[np.ndarray]:
     key = hashlib.sha256(path.read_bytes())
-    key.update(json.dumps([scale, asdict(settings), metadata.version("coacd")]).encode())
+    key.update(json.dumps([scale, settings.cache_key(), metadata.version("coacd")]).encode())
     cached = cache_dir() / "meshes" / f"{path.stem}_{key.hexdigest()[:16]}.npz"
     if cached.is_file():
         try:
@@ -457,30 +454,20 @@ def _cached_decomposition(
         except (OSError, ValueError, KeyError):
             cached.unlink(missing_ok=True)
     if progress:
-        print(f"sadem: decomposing {path.name} into convex parts (CoACD)...", file=sys.stderr)
-    start = time.perf_counter()
-    hulls = _convex_decomposition(mesh, settings)
+        print(f"sadem: decomposing {path.name} into convex parts...", file=sys.stderr)
+    result = _convex_decomposition(mesh, settings, progress, path.name)
     if progress:
-        took = time.perf_counter() - start
-        print(f"sadem: {len(hulls)} parts in {took:.1f} s, cached in {cached}", file=sys.stderr)
+        print(
+            f"sadem: {len(result.hulls)} parts ({result.route}) in {result.seconds:.1f} s, "
+            f"cached in {cached}",
+            file=sys.stderr,
+        )
     with atomic_path(cached) as tmp:
-        np.savez(tmp, **{f"part_{i}": h for i, h in enumerate(hulls)})
-    return hulls
+        np.savez(tmp, **{f"part_{i}": h for i, h in enumerate(result.hulls)})
+    return result.hulls
 
 
-def _convex_decomposition(mesh: trimesh.Trimesh, settings: Decomposition) -> list[np.ndarray]:
-    import coacd
-
-    coacd.set_log_level("error")
-    result = coacd.run_coacd(
-        coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)),
-        threshold=settings.threshold,
-        max_convex_hull=settings.max_convex_hulls,
-        mcts_iterations=settings.mcts_iterations,
-        resolution=settings.resolution,
-        seed=0,
-    )
-    hulls = [np.asarray(v) for v, _ in result if len(v) >= 4]
-    if not hulls:
-        raise ValueError("convex decomposition produced no parts")
-    return hulls
+def _convex_decomposition(
+    mesh: trimesh.Trimesh, settings: Decomposition, progress: bool = False, label: str = "mesh"
+) -> DecompositionResult:
+    return decompose(mesh, settings, progress=progress, label=label)
