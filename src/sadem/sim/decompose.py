@@ -72,8 +72,8 @@ class Decomposition:
 
     # Chosen by measurement on 2-4 k-face scans and CAD meshes (docs/benchmarks.md):
     # CoACD's own search settings (150 iterations, depth 3, 20 nodes, 2000 samples, 50
-    # voxels) took 92 s and 137 s of one core on a mug and an open scan; these took 17 s
-    # and 34 s, with a fingertip meeting the parts as early as with those (within 2 mm).
+    # voxels) took 92 s and 137 s of one core on a mug and an open scan; these took 17-21 s
+    # and 34-36 s, with a fingertip meeting the parts as early as with those (within 2 mm).
     max_convex_hulls: int = 8  # as before: the simulation's cost per object unchanged
     threshold: float = 0.05  # CoACD's default; 0.1 was no faster on the slow meshes
     mcts_iterations: int = 30
@@ -135,7 +135,7 @@ class Decomposition:
 
 #: The search settings of the fallback when the budget stops a decomposition: a
 #: one-level search on fewer samples, 2-3x faster than the defaults on the slow meshes
-#: (11 s and 9 s where those took 34 s and 17 s), with the parts a little farther off.
+#: (11 s and 9 s where those took 34-36 s and 17-21 s), with the parts a little farther off.
 COARSE: dict[str, int] = {
     "mcts_iterations": 20,
     "mcts_max_depth": 1,
@@ -145,7 +145,7 @@ COARSE: dict[str, int] = {
 }
 
 # Share of the budget the requested settings get; the rest is the fallback's: 38.5 s of
-# the default 55 s fit the slowest mesh measured (34 s), 16.5 s its coarse run (11 s).
+# the default 55 s fit the slowest mesh measured (34-36 s), 16.5 s its coarse run (11 s).
 _FIRST_SHARE = 0.7
 
 # The worker leaves when its parent does (killed, or its terminal closed): CoACD runs in
