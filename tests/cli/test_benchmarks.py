@@ -118,7 +118,8 @@ def test_twin_search_spread_starts_each_floor_from_its_own_draw(fixed_layout_env
     bench = load_script("twin_search")
     env = fixed_layout_env
     base = env.unwrapped
-    obs, _ = env.reset(seed=1_000_003)
+    # A soft box that the scripted push does not finish: each floor tries more candidates.
+    obs, _ = env.reset(seed=1_000_003, options={"stiffness": "soft", "k_s": 150.0})
     before = base.snapshot()
     exact = bench.TwinSearch(base, seed=5, floors=2, spread=True).act(obs)
     blind = LookaheadPolicy(base, seed=5, floors=2).search(obs).action

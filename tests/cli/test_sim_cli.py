@@ -40,7 +40,7 @@ def test_check_physics_prints_a_table_per_object_when_there_are_several(capsys, 
 
     monkeypatch.setattr(physics_check, "check_physics", fake)
     assert main(["check-physics", "--seeds", "3", "--objects", "train"]) == 0
-    assert calls == [(3, "train", "fixed", "torque")]
+    assert calls == [(3, "train", "fixed", "contact")]
     lines = capsys.readouterr().out.splitlines()
     assert lines[-3].split() == "object rigid poke rigid flip soft poke soft flip".split()
     assert lines[-1].split() == ["tall_can", "1.00", "0.50", "0.00", "0.25"]

@@ -61,9 +61,11 @@ def test_observation_contract(env):
 
 def test_contact_clouds_show_stiffness(env):
     obs_rigid, _ = env.reset(seed=1, options={"stiffness": "rigid"})
-    obs_soft, _ = env.reset(seed=1, options={"stiffness": "soft", "k_s": 60.0})
-    assert np.all(np.abs(dent_depths(obs_rigid["contact_clouds"])) < 0.003)
-    assert np.all(dent_depths(obs_soft["contact_clouds"]) > 0.005)
+    # The softest k_s drawn dents it by millimetres, a rigid one by sensor noise only.
+    obs_soft, _ = env.reset(seed=1, options={"stiffness": "soft", "k_s": 100.0})
+    rigid = dent_depths(obs_rigid["contact_clouds"])
+    assert np.all(np.abs(rigid) < 0.003)
+    assert np.all(dent_depths(obs_soft["contact_clouds"]) > rigid.max() + 0.002)
 
 
 def test_one_decision_per_episode(env):
@@ -101,7 +103,9 @@ def test_stiffness_decides_the_better_strategy(env):
         for seed in range(8):
             rewards, suggested, collided = {}, {}, False
             for action_type in ("poke", "flip"):
-                obs, info = env.reset(seed=seed, options={"stiffness": stiffness})
+                # A soft k_s below Eq. 5's k_low (200 N/m): the flip map alone.
+                options = {"stiffness": stiffness} | ({"k_s": 150.0} if stiffness == "soft" else {})
+                obs, info = env.reset(seed=seed, options=options)
                 _, rewards[action_type], _, _, info = env.step(oracle_action(env, obs, action_type))
                 assert info["D_ori"] == pytest.approx(0.0, abs=1e-6)
                 assert info["S"] == pytest.approx(info["S_" + better])

@@ -88,7 +88,7 @@ def test_info_carries_the_task_description():
     env = small_env(stiffness="soft", action_type="flip")
     _, info = env.reset(seed=0)
     assert info["stiffness"] == "soft" and info["action_type"] == "flip"
-    assert 40.0 <= info["k_s"] <= 160.0
+    assert 100.0 <= info["k_s"] <= 1000.0
     _, info = env.reset(seed=0, options={"stiffness": "rigid", "action_type": "poke"})
     assert info["k_s"] == np.inf and info["action_type"] == "poke"
     drawn = []

@@ -14,8 +14,9 @@ def make(**kwargs):
     return gym.make("sadem/Manipulate-v0", n_object_points=64, n_env_points=64, **kwargs).unwrapped
 
 
-def test_the_default_is_the_torque_model_without_contact_pairs():
-    env = make()
+def test_the_default_is_the_contact_model_and_the_torque_model_has_no_contact_pairs():
+    assert make().scene_cfg.soft_model == "contact"
+    env = make(soft_model="torque")
     assert env.scene_cfg.soft_model == "torque"
     env.reset(seed=0, options={"stiffness": "soft"})
     assert env._scene.model.npair == 0
@@ -45,8 +46,8 @@ def test_a_scene_config_with_the_same_model_is_accepted():
     [
         ({"soft_model": "foam"}, "unknown soft model 'foam'"),
         (
-            {"scene": SceneConfig(soft_model="contact")},
-            "soft_model='torque' but scene.soft_model='contact'",
+            {"scene": SceneConfig(soft_model="torque")},
+            "soft_model='contact' but scene.soft_model='torque'",
         ),
     ],
 )

@@ -127,8 +127,8 @@ def test_the_check_reports_forces_bands_and_chaos_on_request():
     for stiffness in ("rigid", "soft"):
         assert all(f > 0.0 for f in rates["peak_force"][stiffness].values())
     low, high = rates["bands"]
-    assert low["k_low"] == pytest.approx(40.0) and high["k_high"] == pytest.approx(160.0)
-    assert low["k_high"] == pytest.approx(high["k_low"]) == pytest.approx(80.0)
+    assert low["k_low"] == pytest.approx(100.0) and high["k_high"] == pytest.approx(1000.0)
+    assert low["k_high"] == pytest.approx(high["k_low"]) == pytest.approx(np.sqrt(1e5))
     # Every soft episode falls in one band.
     assert sum(b["episodes"]["poke"] for b in rates["bands"]) == 2
     assert 0.0 <= rates["chaos"] <= 1.0

@@ -29,6 +29,7 @@ from sadem.real.run import (
 )
 from sadem.sim.objects import get_object
 from sadem.sim.rendering import RenderingUnavailable
+from sadem.sim.scene import write_compliance
 from sadem.sim.stiffness import softness
 from sadem.tasks.manipulate import TaskConfig
 
@@ -56,7 +57,7 @@ def test_staging_draws_a_resting_non_graspable_pose_inside_the_bin(cell):
         cell.stage(np.random.default_rng(seed), "mixed")
         pose, k_s = cell.truth()
         assert all(panel.distance(pose.pos[:2]) > 0.03 for panel in cell.panels)
-        assert np.isinf(k_s) or 40.0 <= k_s <= 160.0
+        assert np.isinf(k_s) or 100.0 <= k_s <= 1000.0
         assert not is_upright(pose.quat, TaskConfig().upright_tol)
 
 
@@ -67,9 +68,14 @@ def test_a_press_measures_the_force_and_the_compression(cell):
     # A guarded move stops within a few tenths of a newton over its target.
     assert 1.0 <= force < 2.0
     assert delta < 0.0005  # a rigid box: the arm's own travel past contact only
-    cell.k_s = 50.0
+    # A soft box: the tool's compliant contact yields, and the arm's travel past first
+    # contact is the compression, as on hardware.
+    cell.k_s = 300.0
+    write_compliance(cell.model, cell.k_s)
     force, delta = press(cell, point, up, 1.0, RunConfig())
-    assert delta == pytest.approx(force / 50.0, abs=0.0005)
+    assert 1.0 <= force < 2.0
+    assert delta == pytest.approx(force / 300.0, rel=0.3)
+    write_compliance(cell.model, np.inf)
 
 
 def test_an_episode_probes_decides_and_logs_every_step(cell, tmp_path):

@@ -23,7 +23,7 @@ def test_each_soft_model_says_which_mechanisms_it_uses(model):
 
 
 def test_the_torque_model_has_no_explicit_pairs_and_ignores_compliance():
-    scene = Scene(get_object("box"))
+    scene = Scene(get_object("box"), SceneConfig(soft_model="torque"))
     assert scene.model.npair == 0
     scene.set_compliance(40.0)  # a no-op: the torque model's physics stays as it was
     assert scene.model.npair == 0

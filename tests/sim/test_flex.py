@@ -40,7 +40,7 @@ def lay_down(scene: FlexScene, k_s: float, drop: float = 0.0) -> np.ndarray:
 
 def test_the_soft_box_falls_and_settles_on_the_floor_without_exploding(scene):
     m, d = scene.model, scene.data
-    rot = lay_down(scene, 40.0, drop=0.02)  # the softest box, dropped from 2 cm
+    rot = lay_down(scene, 100.0, drop=0.02)  # the softest box, dropped from 2 cm
     mujoco.mj_step(m, d, int(1.0 / m.opt.timestep))
     assert sum(w.number for w in d.warning) == 0
     vertices = scene.vertices()
@@ -82,11 +82,11 @@ def test_the_fit_pose_is_the_rigid_motion_under_a_symmetric_squash(scene):
     assert scene.object_speed() == pytest.approx(0.05 + 0.1 * 2.0, rel=1e-6)
 
 
-@pytest.mark.parametrize("k_s", [60.0, 120.0])
+@pytest.mark.parametrize("k_s", [150.0, 400.0])
 def test_a_finger_pressing_the_top_face_indents_it_by_force_over_k_s(scene, k_s):
     """The gripper on its controller (not the calibration's free finger) presses the top
     face's centre; the contact force over the indentation is k_s within 10 % (the
-    calibration presses with a free finger at E = 1 and 5 kPa; these k_s lie between)."""
+    calibration presses with a free finger at E = 3 and 50 kPa; these k_s lie between)."""
     m, d = scene.model, scene.data
     rot = lay_down(scene, k_s)
     mujoco.mj_step(m, d, int(0.3 / m.opt.timestep))
@@ -114,7 +114,7 @@ def test_a_finger_pressing_the_top_face_indents_it_by_force_over_k_s(scene, k_s)
 
 
 def test_a_stiffer_box_gets_a_larger_young_modulus_and_rigid_is_refused(scene):
-    assert scene.young_for(40.0) < scene.young_for(80.0) < scene.young_for(160.0)
+    assert scene.young_for(100.0) < scene.young_for(300.0) < scene.young_for(1000.0)
     with pytest.raises(ValueError, match="k_s must be finite and > 0 N/m, got inf"):
         scene.set_compliance(np.inf)
 

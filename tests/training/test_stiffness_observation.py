@@ -79,7 +79,8 @@ def test_a_stiffness_run_trains_on_its_demonstrations_and_its_agent_sees_the_sof
     assert recorded.config.observe_stiffness
     for store in (recorded.demonstrated.obs, recorded.demonstrated.next_obs):
         assert (
-            (store[SOFTNESS] == 0.0) | ((store[SOFTNESS] >= 0.2) & (store[SOFTNESS] <= 0.5))
+            (store[SOFTNESS] == 0.0)
+            | ((store[SOFTNESS] >= softness(1000.0)) & (store[SOFTNESS] <= softness(100.0)))
         ).all()
     # Demonstrations without the key are refused by name, before anything is written.
     assert _train(tmp_path / "blind", demos["blind"]) != 0

@@ -17,7 +17,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     env.add_argument("--steps", type=positive_int, default=300, help="env steps per block")
     env.add_argument("--resets", type=positive_int, default=300, help="resets per block")
     env.add_argument("--repeats", type=positive_int, default=3, help="blocks; figures are medians")
-    env.add_argument("--soft-model", default="torque", help=SOFT_MODEL_HELP)
+    env.add_argument("--soft-model", default="contact", help=SOFT_MODEL_HELP)
     env.add_argument("--json", action="store_true", help="print one JSON object")
     env.set_defaults(func=_bench_env)
 

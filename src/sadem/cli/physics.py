@@ -37,7 +37,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="single | cuboid | cylinder | train | unseen | all, or an object name",
     )
     p.add_argument("--layout", default="fixed", help="panel layout: fixed | random")
-    p.add_argument("--soft-model", default="torque", help=SOFT_MODEL_HELP)
+    p.add_argument("--soft-model", default="contact", help=SOFT_MODEL_HELP)
     p.add_argument(
         "--set",
         dest="overrides",

@@ -162,7 +162,7 @@ class DecideEnv(BinEnv):
     ## Starting State
     Object: a stable non-graspable pose, random yaw and x, y in the bin, settled, then
     pressed T times and settled again. Panel layout ``fixed`` or ``random``. Stiffness
-    rigid (inf) or soft (k_s log-uniform in [40, 160] N/m); mass, floor friction and
+    rigid (inf) or soft (k_s log-uniform in [100, 1000] N/m); mass, floor friction and
     size scale randomized as in Manipulate-v0 (:class:`sadem.envs.episode.Randomization`).
 
     ## Episode End

@@ -116,7 +116,7 @@ class ManipulateEnv(BinEnv):
     ## Starting State
     Object: a stable non-graspable pose, random yaw and x, y in the bin, settled. Panel
     layout ``fixed`` or ``random`` (offset, length and yaw per panel). Stiffness rigid
-    (``k_s = inf``) or soft (``k_s`` log-uniform in [40, 160] N/m); mass, floor friction
+    (``k_s = inf``) or soft (``k_s`` log-uniform in [100, 1000] N/m); mass, floor friction
     and size scale randomized (:class:`Randomization`).
 
     ## Episode End
@@ -134,13 +134,14 @@ class ManipulateEnv(BinEnv):
       ``unseen``, ``all``), an object name, or a list of names / :class:`ObjectSpec`
       (e.g. from :func:`sadem.sim.objects.from_mesh`).
     * ``stiffness``: ``rigid``, ``soft`` or ``mixed`` (half each).
-    * ``soft_model``: how a soft object is soft, ``torque`` (default: the torque
-      correction of Eq. 1 on rigid geometry), ``contact`` (its finger and panel contacts
-      become springs of ``k_s`` N/m), ``both``, or ``flex`` (a soft episode's box is a
-      deformable MuJoCo flex whose fingertip stiffness is ``k_s``: the slow reference,
-      single-box objects only, others refused by name; the pose is the vertices' rigid
-      fit, see :mod:`sadem.sim.flex`); see :mod:`sadem.sim.stiffness`. It sets
-      ``scene.soft_model``: a ``scene`` config that says otherwise is refused.
+    * ``soft_model``: how a soft object is soft, ``contact`` (default: its finger and
+      panel contacts become springs of ``k_s`` N/m), ``torque`` (the torque correction
+      of Eq. 1 on rigid geometry, the first world's model), ``both``, or ``flex`` (a
+      soft episode's box is a deformable MuJoCo flex whose fingertip stiffness is
+      ``k_s``: the slow reference, single-box objects only, others refused by name; the
+      pose is the vertices' rigid fit, see :mod:`sadem.sim.flex`); see
+      :mod:`sadem.sim.stiffness`. It sets ``scene.soft_model``: a ``scene`` config
+      that says otherwise is refused.
     * ``action_type``: ``poke``, ``flip`` or ``mixed`` (half each).
     * ``layout``: ``fixed`` or ``random``.
     * ``n_object_points``, ``n_env_points``: cloud sizes (256, 256).
@@ -185,7 +186,7 @@ class ManipulateEnv(BinEnv):
         stiffness: str = "mixed",
         action_type: str = "mixed",
         layout: str = "fixed",
-        soft_model: str = "torque",
+        soft_model: str = "contact",
         action_mode: str = "point",
         n_object_points: int = 256,
         n_env_points: int = 256,

@@ -30,7 +30,7 @@ def bench_env(
     seed: int = 0,
     objects: str = "single",
     repeats: int = 3,
-    soft_model: str = "torque",
+    soft_model: str = "contact",
 ) -> dict[str, float]:
     """Median figures over ``repeats`` blocks of ``n_steps`` steps and ``n_resets`` resets."""
     blocks = [

@@ -133,7 +133,7 @@ def check_physics(
     progress: bool = False,
     objects: str | list | tuple | ObjectSpec = "single",
     layout: str = "fixed",
-    soft_model: str = "torque",
+    soft_model: str = "contact",
     scene: SceneConfig | None = None,
     primitive: PrimitiveConfig | None = None,
     k_range: tuple[float, float] | None = None,

@@ -50,7 +50,7 @@ import numpy as np
 from sadem.real.ur5e import HOME_JOINTS, JOINT_NAMES, ToolConfig, arm_spec
 from sadem.sim.objects import ObjectSpec
 from sadem.sim.primitive import PrimitiveConfig
-from sadem.sim.scene import Panel, SceneConfig, build_spec, sample_layout
+from sadem.sim.scene import Panel, SceneConfig, add_object_pairs, build_spec, sample_layout
 
 AXES = "xyz"
 
@@ -674,9 +674,10 @@ def bin_world(
     """The bin of :func:`~sadem.sim.scene.build_spec` for :class:`SimRobot`: ``obj`` on
     its free joint (at the spec's start pose: pose it through ``SimRobot.data``), the
     panels placed at ``panels`` (the fixed layout by default) and the floating gripper,
-    its mocap target, weld and contact pairs removed (the arm's tool replaces it; its
-    contacts are rigid, whatever ``cfg.soft_model``). ``cfg``: the default scene's
-    when ``None``."""
+    its mocap target, weld and servos removed (the arm's tool replaces it). ``cfg``:
+    the default scene's when ``None``. The object's explicit pairs with the finger and
+    palm go with the gripper; :class:`SimRobot`'s ``tool_pairs`` makes them for the
+    arm's tool."""
     cfg = cfg if cfg is not None else SceneConfig()
     spec = build_spec(obj, cfg)
     if panels is None:
@@ -726,7 +727,10 @@ class SimRobot(_CheckedRobot):
     for a ground plane at z = 0; the arm is attached at ``base`` with names prefixed
     ``ur5e/``; ``tool``: the default :class:`~sadem.real.ur5e.ToolConfig` when ``None``;
     ``home_position`` ``(3,)``: the rest TCP position (base frame), where the arm
-    starts.
+    starts; ``tool_pairs``: a scene config whose compliant contacts
+    (``soft_contacts``) the tool's finger and palm get with the world's object (geoms
+    ``object_<k>``), as the floating gripper's (:func:`~sadem.sim.scene.add_object_pairs`;
+    :func:`~sadem.sim.scene.write_compliance` then sets their stiffness).
     """
 
     def __init__(
@@ -744,6 +748,7 @@ class SimRobot(_CheckedRobot):
         max_joint_step: float = 0.2,
         settle_time: float = 1.0,
         still_speed: float = 0.005,
+        tool_pairs: SceneConfig | None = None,
     ):
         mink = _mink()
         self.limits = limits
@@ -770,6 +775,11 @@ class SimRobot(_CheckedRobot):
             world = world.copy()
         frame = world.worldbody.add_frame(pos=list(base.position), quat=base.quat)
         world.attach(arm_spec(tool), prefix="ur5e/", frame=frame)
+        if tool_pairs is not None and tool_pairs.soft_contacts:
+            n_parts = sum(1 for g in world.geoms if g.name.startswith("object_"))
+            add_object_pairs(
+                world, tool_pairs, n_parts, tool=("ur5e/finger", "ur5e/palm"), panels=False
+            )
         self.model = world.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model

@@ -118,7 +118,7 @@ from sadem.sim.probing import (
     stiffness_from_compressions,
 )
 from sadem.sim.rendering import close_renderer, open_renderer
-from sadem.sim.scene import Panel, SceneConfig, sample_layout
+from sadem.sim.scene import Panel, SceneConfig, sample_layout, write_compliance
 from sadem.sim.stiffness import (
     MAX_STRAIN,
     StiffnessRange,
@@ -271,7 +271,11 @@ class TwinCell:
         # The arm's finger is the simulated gripper's, whatever the scene's constants.
         self.tool = ToolConfig.from_scene(scene)
         self.arm = SimRobot(
-            limits, world=bin_world(obj, self.panels, scene), base=self.base, tool=self.tool
+            limits,
+            world=bin_world(obj, self.panels, scene),
+            base=self.base,
+            tool=self.tool,
+            tool_pairs=scene,
         )
         self.robot: Robot = self.arm
         self.model, self.data = self.arm.model, self.arm.data
@@ -289,6 +293,9 @@ class TwinCell:
         if stiffness == "mixed":
             stiffness = "soft" if rng.random() < 0.5 else "rigid"
         self.k_s = StiffnessRange().sample(rng) if stiffness == "soft" else np.inf
+        # Compliant contacts: the tool's and the panels' pairs with the object become
+        # springs of k_s, as in the simulator's episode draw.
+        write_compliance(self.model, self.k_s)
         pose = sample_initial(self.obj, stable_poses(self.obj), self.panels, rng, TaskConfig())
         # A twin can do what a lab cannot: start every episode from rest at home, even
         # after a stop that left the arm jammed against the object.
@@ -305,7 +312,10 @@ class TwinCell:
 
     def press_compression(self, force: float) -> float:
         """``|F| / k_s``, capped at ``MAX_STRAIN`` of the object's least extent (foam
-        densifies; the simulator's probe caps along the press normal)."""
+        densifies; the simulator's probe caps along the press normal); 0 under
+        compliant contacts, where the tool's contact itself yields by that much."""
+        if self.scene_cfg.soft_contacts:
+            return 0.0
         extent = np.ptp(self.obj.hull_vertices, axis=0).min()
         return float(min(compression(force, self.k_s), MAX_STRAIN * extent))
 
@@ -314,7 +324,7 @@ class TwinCell:
         from the tool's contacts with it, as the simulator applies it every tick."""
         d = self.data
         d.xfrc_applied[self._body] = 0.0
-        if np.isinf(self.k_s):
+        if np.isinf(self.k_s) or not self.scene_cfg.soft_torque:
             return
         points, on_tool = self.arm.tool_contacts(self._object_geom)
         if len(points):

@@ -27,8 +27,9 @@ box's inertia. A free dof per vertex (``dof="full"``) went unstable within 40 ms
 
 Integration. MuJoCo 4.0.1 refuses flex elasticity under ``implicitfast``, the rigid
 scene's integrator; the flex scene steps with ``Euler`` at ``FLEX_TIMESTEP`` (0.5 ms,
-against the rigid scene's 2 ms). The push primitive scales its substep counts by the
-ratio (:func:`sadem.sim.primitive.substep_scale`), so ticks, settle checks and
+against the rigid scene's 2 ms), or shorter for a stiffer box (:func:`flex_timestep`:
+0.5 ms up to 8 kPa, 0.05 ms at 80 kPa, about 1000 N/m). The push primitive scales its
+substep counts by the ratio (:func:`sadem.sim.primitive.substep_scale`), so ticks, settle checks and
 durations are the same in seconds.
 
 Elasticity. Linear (corotated) elasticity with Young's modulus ``E`` and Poisson's ratio
@@ -43,12 +44,12 @@ a fingertip (a press spreads over a cell), so the relation is not derived but
 the bin's centre, the scene's finger (the 1 cm capsule, its weld to the controller
 released) is pushed down on the top face's centre with a known force
 ``CALIBRATION_FORCE`` (1 N, the middle of the probe's 0.5-1.5 N), and force over the
-settled indentation is ``k``. Two presses, at ``CALIBRATION_YOUNG`` (1 and 5 kPa), fit
-``k = c E^p``, and an episode's ``E`` solves it for ``k_s``. For the box at scale 1.0
-they measure 37.5 and 149.8 N/m (``k / E = 0.037`` and ``0.030`` m, ``p = 0.86``: the
-softer box sags more under its own weight), so 40-160 N/m is ``E`` = 1.08-5.4 kPa
-(1.0-5.7 kPa over the three size scales); ``tests/sim/test_flex.py`` presses with the
-finger on its controller instead and reads 60.9 and 122 N/m for ``k_s`` = 60 and 120.
+settled indentation is ``k``. Four presses, at ``CALIBRATION_YOUNG`` (3 to 50 kPa),
+are joined by power laws ``k = c E^p``, and an episode's ``E`` solves them for ``k_s``.
+For the box at scale 1.0 they measure 97, 209, 433 and 708 N/m (``k / E`` falls from
+0.032 to 0.014 m: the stiffer box spreads a press less), so 100-1000 N/m is ``E`` =
+3.1-95 kPa (extrapolated above 708 N/m); ``tests/sim/test_flex.py`` presses with the
+finger on its controller instead and reads ``k_s`` within 10 % at 150 and 400 N/m.
 The compiled model keeps one stiffness matrix per cell, linear in ``E``
 (``mjModel.flex_stiffness``), so a reset scales it: no recompile per ``k_s``. The
 calibration runs once per box size and process (about a second). Elsewhere on the box
@@ -68,7 +69,9 @@ overshoots its rest height by 0-16 % of its depth, against 47-62 % undamped; 0.0
 damping a released squeeze springs back and can throw the box (an artefact: real foam
 does not ring). Explicit damping limits the timestep: at 0.5 ms a 160 N/m box is stable
 with ``tau`` = 0.02 s and diverges at 0.04 s, and with 0.01 s the box stays stable up to
-about 400 N/m (16 kPa) and diverges at 600 N/m, well outside the drawn range.
+about 400 N/m and diverges at 600 N/m; at 0.125 ms it is stable at 50 kPa and diverges
+at 100 kPa. :func:`flex_timestep` keeps the product of timestep and modulus at half the
+smallest that diverged (:data:`FLEX_STABILITY`).
 
 Mass and size. The flexcomp gets the scaled object's mass on its nodes; the episode's
 mass factor scales every node (:meth:`FlexScene.set_physics`), floor friction and the
@@ -119,7 +122,14 @@ FLEX_NAME = "object_flex"
 FLEX_SCENE = SceneConfig(soft_model="flex")
 """The nominal scene under the flex soft model."""
 FLEX_TIMESTEP = 0.0005
-"""Timestep of a flex scene, s (Euler: explicit elasticity needs it short)."""
+"""The longest timestep of a flex scene, s (Euler: explicit elasticity needs it short);
+a stiffer box steps shorter (:func:`flex_timestep`)."""
+
+FLEX_STABILITY = 4.0
+"""Timestep times Young's modulus (s Pa) that a flex box may reach under Euler with
+``FLEX_DAMPING``: measured on the box, 0.5 ms diverged at about 24 kPa (600 N/m) and
+0.125 ms at 100 kPa (stable at 50 kPa), so ``dt E`` of 8-12 s Pa diverges; half the
+smaller is kept."""
 
 POISSON = 0.25
 """Poisson's ratio of open-cell foam (0.2-0.3 at small strain)."""
@@ -139,9 +149,11 @@ VERTEX_RADIUS = 0.001
 CALIBRATION_FORCE = 1.0
 """Fingertip force of the stiffness calibration, N."""
 
-CALIBRATION_YOUNG = (1000.0, 5000.0)
-"""Young's moduli (Pa) of the two calibration presses; they bracket 40-160 N/m for the
-catalog's boxes, and the fit extrapolates outside them."""
+CALIBRATION_YOUNG = (3000.0, 7500.0, 20000.0, 50000.0)
+"""Young's moduli (Pa) of the calibration presses: 98 to 708 N/m on the box at scale
+1.0, log-spaced, since ``k(E)`` bends over this range (a power law through the two ends
+read 11-20 % high in between); with the end segments' extrapolation they cover the
+drawn 100-1000 N/m."""
 
 CALIBRATION_SETTLE = 0.3
 CALIBRATION_HOLD = 0.8
@@ -204,6 +216,15 @@ def flex_grid(extents: np.ndarray) -> FlexGrid:
         count=tuple(int(c) for c in count),
         cells=tuple(int(c) for c in cells),
     )
+
+
+def flex_timestep(young: float, nominal: float = SceneConfig().timestep) -> float:
+    """The flex scene's timestep (s) at Young's modulus ``young`` (Pa): ``nominal`` (the
+    rigid scene's) over a whole number of substeps, at most :data:`FLEX_TIMESTEP` and
+    at most :data:`FLEX_STABILITY` / ``young``, so that the push primitive's substep
+    scale (:func:`sadem.sim.primitive.substep_scale`) stays exact."""
+    n = max(round(nominal / FLEX_TIMESTEP), int(np.ceil(nominal * young / FLEX_STABILITY)))
+    return nominal / n
 
 
 def flexcomp_xml(grid: FlexGrid, mass: float, young: float, damping: float) -> str:
@@ -344,12 +365,14 @@ class FlexScene(Scene):
         mujoco.mj_setConst(m, self.data)
 
     def set_young(self, young: float) -> None:
-        """Young's modulus in Pa (scales the compiled per-cell stiffness matrices)."""
+        """Young's modulus in Pa (scales the compiled per-cell stiffness matrices), and
+        the timestep that keeps it stable (:func:`flex_timestep`)."""
         if not 0.0 < young < np.inf:
             raise ValueError(f"Young's modulus must be finite and > 0 Pa, got {young}")
         self.model.flex_stiffness[self._stiffness] = self._reference_stiffness * (
             young / self.reference_young
         )
+        self.model.opt.timestep = flex_timestep(young, self.cfg.timestep)
         self.young = float(young)
 
     def set_compliance(self, k_s: float) -> None:
@@ -365,11 +388,14 @@ class FlexScene(Scene):
         self.k_s = float(k_s)
 
     def young_for(self, k_s: float) -> float:
-        """Young's modulus (Pa) whose fingertip stiffness is ``k_s`` N/m, from the fit
-        ``k = c E^p`` through the two calibration presses."""
+        """Young's modulus (Pa) whose fingertip stiffness is ``k_s`` N/m: the calibration
+        presses joined by power laws ``k = c E^p`` (straight in log-log), the end ones
+        extended beyond them."""
         young, k = self.calibration()
-        p = np.log(k[1] / k[0]) / np.log(young[1] / young[0])
-        return float(young[0] * (k_s / k[0]) ** (1.0 / p))
+        lk, ly = np.log(k), np.log(young)
+        i = int(np.clip(np.searchsorted(lk, np.log(k_s)) - 1, 0, len(lk) - 2))
+        slope = (ly[i + 1] - ly[i]) / (lk[i + 1] - lk[i])
+        return float(np.exp(ly[i] + slope * (np.log(k_s) - lk[i])))
 
     def calibration(self) -> tuple[np.ndarray, np.ndarray]:
         """Young's moduli ``(2,)`` and their measured fingertip stiffnesses ``(2,)``,

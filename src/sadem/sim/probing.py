@@ -66,8 +66,9 @@ _FIT_ITERATIONS = 3
 
 RIGID_COMPLIANCE = 1.0e-3
 """Compliance ``1 / k_s`` (m/N) below which :func:`estimate_stiffness` calls an object
-rigid: 1000 N/m, six times stiffer than the stiffest soft object (160 N/m) and well
-above what the 0.5 mm position noise can fake at a 1 N press (about 0.5 mm / N)."""
+rigid: 1000 N/m, the top of the drawn range (Eq. 5's ``k_high``), where a soft object
+already pokes as a rigid one does, and about what the 0.5 mm position noise can fake at
+a 1 N press (about 0.5 mm / N)."""
 
 
 @dataclass(frozen=True)
@@ -81,10 +82,14 @@ class ProbeConfig:
     n_points: int = 32
     force_range: tuple[float, float] = (0.5, 1.5)
     standoff: float = 0.01
-    max_depth: float = 0.01
+    # Past the surface: 1.5 N into the softest compliant contact (100 N/m) is 1.5 cm.
+    max_depth: float = 0.02
     speed: float = 0.05
     hold: float = 0.3
-    force_gain: float = 1.0e-4
+    # Measured here on the box: at 1e-4 m/N a press on a 100 N/m compliant contact
+    # reached a third of its target force in the hold; at 1e-3 a rigid press rang off the
+    # object; at 3e-4 rigid presses end within 0.02 N of their targets.
+    force_gain: float = 3.0e-4
     force_window: float = 0.06
     max_tilt: float = np.deg2rad(10.0)
     face_tilt: float = np.deg2rad(30.0)

@@ -71,9 +71,10 @@ class SceneConfig:
     default 0.1 is a closed metal finger's slippery side.
 
     ``soft_model`` says how a soft object is soft (:data:`~sadem.sim.stiffness.SOFT_MODELS`,
-    see :mod:`sadem.sim.stiffness`): ``"torque"`` (the torque correction of the push
-    primitive), ``"contact"`` (compliant finger and panel contacts, compiled in as
-    explicit contact pairs), ``"both"``, or ``"flex"`` (a soft object is a deformable
+    see :mod:`sadem.sim.stiffness`): ``"contact"`` (default: compliant finger and panel
+    contacts, compiled in as explicit contact pairs; the model the deformable reference
+    supports), ``"torque"`` (the torque correction of the push primitive, the first
+    world's model), ``"both"``, or ``"flex"`` (a soft object is a deformable
     MuJoCo flex, :class:`sadem.sim.flex.FlexScene`, with its own timestep and
     integrator; rigid objects are this scene's rigid bodies as under every model).
     """
@@ -98,7 +99,7 @@ class SceneConfig:
     force_limit: float = float("inf")
     # Behind the far panel and above the overview camera's view: it obstructs nothing.
     reset_position: tuple[float, float, float] = (0.0, 0.5, 0.5)
-    soft_model: str = "torque"
+    soft_model: str = "contact"
 
     def __post_init__(self) -> None:
         check_choice("soft model", self.soft_model, SOFT_MODELS)
@@ -416,11 +417,18 @@ def _add_rigid_object(spec: mujoco.MjSpec, obj: ObjectSpec, cfg: SceneConfig) ->
             density=0.0,
         )
     if cfg.soft_contacts:
-        _add_object_pairs(spec, cfg, len(obj.parts))
+        add_object_pairs(spec, cfg, len(obj.parts))
 
 
-def _add_object_pairs(spec: mujoco.MjSpec, cfg: SceneConfig, n_parts: int) -> None:
-    """Explicit contact pairs of the object's parts with the fingers and the panels.
+def add_object_pairs(
+    spec: mujoco.MjSpec,
+    cfg: SceneConfig,
+    n_parts: int,
+    tool: tuple[str, str] = ("finger", "palm"),
+    panels: bool = True,
+) -> None:
+    """Explicit contact pairs of the object's parts with the tool's geoms ``tool``
+    (finger, palm: the floating gripper's, or an arm's) and, with ``panels``, the panels.
 
     A soft object's compliance lives in these pairs' ``solref / solimp``, which
     :meth:`Scene.set_compliance` rewrites per episode without a recompile; the floor
@@ -431,12 +439,12 @@ def _add_object_pairs(spec: mujoco.MjSpec, cfg: SceneConfig, n_parts: int) -> No
     """
     finger = (cfg.finger_friction, cfg.finger_torsion, cfg.finger_rolling)
     panel = (cfg.panel_friction, 0.003, 0.0005)
-    others = [("finger", finger, cfg.finger_condim), ("palm", finger, cfg.finger_condim)]
-    others += [(f"panel_{i}", panel, 4) for i in range(4)]
+    others = [(name, finger, cfg.finger_condim) for name in tool]
+    others += [(f"panel_{i}", panel, 4) for i in range(4)] if panels else []
     for name, (mu, torsion, rolling), condim in others:
         for k in range(n_parts):
             spec.add_pair(
-                name=f"pair_{name}_{k}",
+                name=f"pair_{name.replace('/', '_')}_{k}",
                 geomname1=name,
                 geomname2=f"object_{k}",
                 condim=condim,
@@ -444,6 +452,30 @@ def _add_object_pairs(spec: mujoco.MjSpec, cfg: SceneConfig, n_parts: int) -> No
                 solref=list(RIGID_SOLREF),
                 solimp=list(RIGID_SOLIMP),
             )
+
+
+def write_compliance(model: mujoco.MjModel, k_s: float) -> None:
+    """Make every explicit contact pair of ``model`` a spring of ``k_s`` N/m, or rigid
+    again for ``k_s = inf`` (:func:`~sadem.sim.stiffness.contact_solref`, with each
+    pair's inverse weight the sum of its two bodies' ``body_invweight0``). A model
+    without pairs is left as it is.
+
+    Raises:
+        ValueError: ``k_s`` is not > 0 (the message names it).
+    """
+    if not k_s > 0.0:
+        raise ValueError(f"stiffness coefficient must be > 0 (inf for rigid), got {k_s}")
+    m = model
+    if m.npair == 0:
+        return
+    if np.isinf(k_s):
+        m.pair_solref[:] = RIGID_SOLREF
+        m.pair_solimp[:] = RIGID_SOLIMP
+        return
+    bodies = np.stack([m.geom_bodyid[m.pair_geom1], m.geom_bodyid[m.pair_geom2]], axis=1)
+    inv_weight = m.body_invweight0[bodies, 0].sum(axis=1)
+    m.pair_solref[:] = [contact_solref(k_s, float(a)) for a in inv_weight]
+    m.pair_solimp[:] = contact_solimp()
 
 
 def _add_part(body, part, mesh: str | None, **attrs) -> None:
@@ -507,11 +539,6 @@ class Scene:
         self._is_gripper = np.zeros(m.ngeom, dtype=bool)
         self._is_gripper[self.gripper_geoms] = True
         self.panels: tuple[Panel, ...] = ()
-        # Bodies of each explicit pair's two geoms, (npair, 2): none unless the scene
-        # was built with compliant contacts.
-        self._pair_bodies = np.stack(
-            [m.geom_bodyid[m.pair_geom1], m.geom_bodyid[m.pair_geom2]], axis=1
-        )
 
     def _bind_object(self) -> None:
         """Handles of the rigid object: its body, free joint, geoms and nominal mass."""
@@ -593,18 +620,7 @@ class Scene:
         Raises:
             ValueError: ``k_s`` is not > 0 (the message names it).
         """
-        if not k_s > 0.0:
-            raise ValueError(f"stiffness coefficient must be > 0 (inf for rigid), got {k_s}")
-        m = self.model
-        if m.npair == 0:
-            return
-        if np.isinf(k_s):
-            m.pair_solref[:] = RIGID_SOLREF
-            m.pair_solimp[:] = RIGID_SOLIMP
-            return
-        inv_weight = m.body_invweight0[self._pair_bodies, 0].sum(axis=1)
-        m.pair_solref[:] = [contact_solref(k_s, float(a)) for a in inv_weight]
-        m.pair_solimp[:] = contact_solimp()
+        write_compliance(self.model, k_s)
 
     def set_gripper_target(self, pos: np.ndarray) -> None:
         """Where the controller drives the gripper's origin (the mocap target the weld

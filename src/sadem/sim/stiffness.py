@@ -1,7 +1,9 @@
 """Stiffness model of SA-DEM (paper Sec. III, Eq. 1-2; Sec. V-A).
 
-The simulator does not deform objects. Following the paper, a soft object instead
-*weakens the moment arm* of the force that the gripper applies to it:
+The fast models do not deform objects. The default makes a soft object's contacts with
+the gripper and the panels compliant (``contact``, below); the paper's own account, the
+``torque`` model, has a soft object *weaken the moment arm* of the force that the
+gripper applies to it:
 
 * Under a contact force ``F`` a soft object compresses by ``delta = |F| / k_s``
   (``k_s`` in N/m, the object's stiffness coefficient, drawn per episode).
@@ -25,60 +27,55 @@ Consequences, measured by the physics check (``sadem check-physics``):
   compression costs a small share of the arm and flipping still works on soft objects.
   The flip this world allows does not: see *Measured* below.
 
-Rigid objects have ``k_s = inf`` and are unaffected. In simulation (soft model
-``torque``) the correction is applied as a pure torque on the object body
-(``xfrc_applied``), recomputed from the gripper-object contact forces at every control
-tick.
+Rigid objects have ``k_s = inf`` and are unaffected. Under the soft model ``torque``
+the correction is applied as a pure torque on the object body (``xfrc_applied``),
+recomputed from the gripper-object contact forces at every control tick.
 
 Soft models (``SceneConfig.soft_model``, one of :data:`SOFT_MODELS`):
 
-* ``"torque"`` (default): the torque correction above, on rigid geometry.
-* ``"contact"``: compliant contacts instead. The object's contacts with the fingers and
-  the panels become linear springs of ``k_s`` N/m each (:func:`contact_solref`), so the
-  gripper's push compresses the object by ``|F| / k_s`` where it presses (a face contact
-  of the finger has two contact points, a panel face four); the floor contact stays
-  rigid and carries the weight without sinking. Under a poke the pressed top edge
-  yields until the finger rides over it, the mechanism of Fig. 2(a), and a soft poke
-  fails as in the paper's Table 2.
+* ``"contact"`` (default): compliant contacts. The object's contacts with the fingers
+  and the panels become linear springs of ``k_s`` N/m each (:func:`contact_solref`), so
+  the gripper's push compresses the object by ``|F| / k_s`` where it presses (a face
+  contact of the finger has two contact points, a panel face four); the floor contact
+  stays rigid and carries the weight without sinking. Under a poke the pressed top edge
+  yields until the finger rides over it, the mechanism of Fig. 2(a).
+* ``"torque"``: the torque correction above, on rigid geometry (the first world's
+  model).
 * ``"both"``: the two together.
 * ``"flex"``: the reference, no stiffness model at all: a soft object is a deformable
   MuJoCo ``flexcomp`` box (:mod:`sadem.sim.flex`, single-box objects only) whose
-  fingertip stiffness is ``k_s`` (Young's modulus from a simulated fingertip press:
-  1.1-5.4 kPa for 40-160 N/m on the box), damped as a viscoelastic foam (Kelvin-Voigt,
+  fingertip stiffness is ``k_s``, damped as a viscoelastic foam (Kelvin-Voigt,
   retardation time 0.01 s). It dents where it is pushed, softer at its edges than at
-  its face centres, and sags under its weight; Euler at 0.5 ms, about 2 env steps/s.
+  its face centres, and sags under its weight; Euler at 0.5 ms (less for a stiff box).
 
-Measured (``sadem check-physics --seeds 40 --soft-model M --json``, the same 40 seeds
-per cell, MuJoCo 4.0.1, ``docs/results.md``), rigid poke / flip and soft poke / flip:
+Measured (``sadem check-physics --seeds 40 --soft-model M --k-range LO HI --bands 3
+--chaos --json``, the same 40 seeds per cell, MuJoCo 4.0.1, ``docs/results.md``),
+rigid poke / flip 1.00 / 0.90 under every model, soft poke / flip:
 
-* ``torque``: 1.00 / 0.90, 0.62 / 0.40;
-* ``contact``: 1.00 / 0.90, 0.05 / 0.03;
-* ``flex``: 1.00 / 0.90, 0.00 / 0.00 (about 7 minutes).
+* ``contact``, 100-1000 N/m: 0.575 / 0.525 (100-215 N/m: 0.125 / 0.00; 215-464:
+  0.92 / 0.83; 464-1000: 0.83 / 0.92); outcomes changed by a half-degree turn of every
+  push: 3 % of episodes;
+* ``torque``, 100-1000 N/m: 0.85 / 0.65, chaos 9 %; 40-160 N/m (the first world):
+  0.625 / 0.375, chaos 18 %;
+* ``contact``, 40-160 N/m: 0.05 / 0.03;
+* ``flex``: 0.00 / 0.00 at 40-160 N/m and at 100-215 N/m, and 0.00 / 0.00 (20 seeds) at
+  215-1000 N/m.
 
-The rigid rates are the same under every model (the pairs are rigid while
-``k_s = inf``; under ``flex`` a rigid episode is the rigid scene itself). The soft
-rates of ``flex`` agree with compliant contacts within 0.05 and disagree with the torque
-correction by 0.62 (poke) and 0.40 (flip). The flex box shows why: a push near its top
-edge dents the edge, the contact normal tilts up and the finger rides over it (Fig.
-2(a)) with about 1 N where a rigid box takes 3 N and tips; a torque correction on rigid
-geometry keeps the edge where it is and only scales the torque, so it overstates what
-a poke or this flip can do to a soft box. Of the fast models, ``contact`` is the one the
-reference supports. The reference errs the other way, if anything: its coarse mesh makes
-edges softer than a real block's, and the same poke (finger 6.2 cm up, on the flat box)
-does not stand it up at 250-600 N/m either, nor at 160 N/m on a mesh of 4 x 2 x 2 cells
-(under MuJoCo's ``discrete`` integrator); so its 0.00 is a lower bound for boxes of
-these fingertip stiffnesses. No model makes the flip work on soft objects where the
-poke fails. The flip that this box allows (a tip toward a panel from one box height
-away, caught by the panel) turns the box about the same edge with the same push as a
-poke does, so any model that weakens the push weakens both alike. Eq. 2's flip, with
-arm ``d = l`` against a weight arm ``l / 2``, reads as a lift of the object's far end
-about its panel-side edge, which closed, low-friction fingers cannot do to a box lying
-on a flat floor.
+The reference agrees with compliant contacts below Eq. 5's ``k_low`` (200 N/m), where
+neither strategy moves a soft box, and with neither fast model above it, where the fast
+models poke and flip a soft box almost as a rigid one while the flex box is still
+neither poked nor flipped: pushed near its top edge, the flex box dents there, the
+contact normal tilts up and the slippery finger rides over the edge with about 3 N
+where a rigid box takes 12 N and tips. Its coarse mesh (2 x 1 x 1 quadratic cells)
+makes edges 0.3-0.7 times as stiff as the face centre it is calibrated on, so it errs
+low there. No model makes the flip work on soft objects where the poke fails: this
+world's flip (a tip toward a panel from one box height away, caught by the panel) turns
+the box about the same edge with the same push as a poke, so softness weakens both
+alike. ``contact`` is the default: it is the fast model the reference supports where
+they can be compared within 0.15, and its outcomes are the least chaotic.
 
-Constants (``StiffnessRange``): soft ``k_s`` is drawn log-uniformly from
-``[40, 160] N/m``, the range of household foam and stuffed objects (a kitchen
-sponge is ~100-500 N/m, a plush toy ~50-200 N/m) under fingertip loads of a few
-newtons, which compress them by 1-5 cm.
+Constants (:class:`StiffnessRange`): soft ``k_s`` is drawn log-uniformly from
+``[100, 1000] N/m``, a fingertip's stiffness on flexible foams (see the class).
 """
 
 from __future__ import annotations
@@ -96,10 +93,21 @@ both, or a deformable flex body (see the module docstring)."""
 
 @dataclass(frozen=True)
 class StiffnessRange:
-    """Range of the stiffness coefficient of soft objects, in N/m (log-uniform)."""
+    """Range of the stiffness coefficient of soft objects, in N/m (log-uniform).
 
-    k_low: float = 40.0
-    k_high: float = 160.0
+    The default [100, 1000] N/m is a fingertip's stiffness on soft foams: Sneddon's flat
+    punch ``k = 2 a E / (1 - nu^2)`` with a 1 cm fingertip (``a`` = 5 mm) and ``nu`` =
+    0.25 on Young's moduli of 10-100 kPa (flexible open-cell polyurethane foams at a
+    few per cent relative density: Gibson and Ashby, *Cellular Solids*, 2nd ed., ch. 5)
+    gives 107-1070 N/m. It spans Eq. 5's transition band (``DecideConfig.k_low`` 200 to
+    ``k_high`` 1000 N/m) and its soft side; below 100 N/m the deformable reference
+    (:mod:`sadem.sim.flex`) is neither poked nor flipped (``sadem check-physics
+    --soft-model flex --k-range 40 160``: 0.00 / 0.00), so that range is not soft for
+    this task but out of reach.
+    """
+
+    k_low: float = 100.0
+    k_high: float = 1000.0
 
     def __post_init__(self) -> None:
         if not (0.0 < self.k_low <= self.k_high < np.inf):
@@ -113,7 +121,9 @@ class StiffnessRange:
 
 
 SOFTNESS_K_REF = 40.0
-"""k_s (N/m) at which :func:`softness` is 0.5: the softest stiffness of the default range."""
+"""k_s (N/m) at which :func:`softness` is 0.5: the softest stiffness of the first world's
+range, kept so that agents trained there read the same scale (0.04-0.29 over today's
+[100, 1000] N/m)."""
 
 
 def softness(k_s: float) -> float:

@@ -52,9 +52,9 @@ class HighLevelRewardConfig:
     * ``r_col``: -1, so a colliding plan always scores below every non-colliding one
       (those lie in [-1, 0]).
     * ``k_low``, ``k_high`` (N/m): Eq. 5's transition thresholds. Soft objects have k_s
-      in [40, 160] N/m and are all below ``k_low = 200`` (pure S_flip); the transition
-      spans 200-1000 N/m, where a prototype of the simulator found that poke
-      already fails (500 N/m); rigid objects (inf) take S_poke.
+      log-uniform in [100, 1000] N/m (:class:`~sadem.sim.stiffness.StiffnessRange`):
+      below ``k_low = 200`` (pure S_flip) about a third of them, the rest inside the
+      transition 200-1000 N/m; rigid objects (inf) take S_poke.
     * ``kappa_distance``: Eq. 5's kappa measured in normalized stiffness (see
       :func:`sadem.reward.continuous.success_rate`), so Table 1's kappa constants are
       unit-free; Table 1's kappa and sigma constants are the defaults of
