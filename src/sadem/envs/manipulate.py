@@ -25,10 +25,10 @@ from sadem.tasks.manipulate import (
     Pose,
     TaskConfig,
     is_success,
-    mean_distance,
-    nearest_target,
+    nearest_equivalent,
     sample_target,
     target_from_grid,
+    turn_matrices,
 )
 
 N_DISTANCE_POINTS = 256
@@ -270,7 +270,7 @@ class ManipulateEnv(BinEnv):
         self._points_local = self._cache.surface(episode.obj).points * scale
         self._normals_local = self._cache.surface(episode.obj).normals
         self._distance_points = self._points_local[:N_DISTANCE_POINTS]
-        self._symmetries = self._obj_scaled.yaw_symmetries
+        self._turns = turn_matrices(self._obj_scaled.yaw_symmetries)
         self.action_type = options.get("action_type") or draw(
             self.action_type_mode, ACTION_TYPES, rng
         )
@@ -290,11 +290,14 @@ class ManipulateEnv(BinEnv):
         self._env_points, self._env_labels = self.source.env_cloud(panels, rng)
         self._steps = 0
         self._episode += 1
-        obs = self._observe()
+        distance, aim = nearest_equivalent(
+            self._distance_points, self.initial, self.target, self._turns
+        )
+        obs = self._observe(self.initial, aim)
         if self.render_mode == "human":
             self.render()
         return obs, self._info(
-            mean_distance(self._distance_points, self.initial, self.target, self._symmetries),
+            distance,
             blocked=False,
             upright=is_upright(self.initial.quat, self.task.upright_tol),
         )
@@ -316,14 +319,14 @@ class ManipulateEnv(BinEnv):
         )
         self._steps += 1
         current = self._current_pose()
-        distance = mean_distance(self._distance_points, current, self.target, self._symmetries)
+        distance, aim = nearest_equivalent(self._distance_points, current, self.target, self._turns)
         out_of_bounds = bool(
             np.abs(current.pos[:2]).max() > self.scene_cfg.floor_half or current.pos[2] < -0.05
         )
         success = is_success(distance, current, self.task)
         terminated = success or out_of_bounds
         truncated = not terminated and self._steps >= self.task.max_steps
-        obs = self._observe()
+        obs = self._observe(current, aim)
         info = self._info(
             distance,
             blocked=result.blocked,
@@ -547,16 +550,20 @@ class ManipulateEnv(BinEnv):
 
     # -- internals -------------------------------------------------------------------
 
-    def _observe(self) -> dict:
-        current = self._current_pose()
+    def _observe(self, current: Pose | None = None, aim: np.ndarray | None = None) -> dict:
+        """The observation of the object at ``current`` (default: where it is); the goal
+        flow points at the target turned to ``aim``: the rotation of its equivalent under
+        the shape's turns nearest the object (computed when not given), which the reward
+        and the success check measure against."""
+        if current is None:
+            current = self._current_pose()
+        if aim is None:
+            aim = nearest_equivalent(self._distance_points, current, self.target, self._turns)[1]
         samples = SurfaceSamples(self._points_local, self._normals_local)
         idx, points, normals = self.source.object_cloud(
             samples, current.pos, current.rot, self.np_random
         )
-        # The flow points at the target's equivalent (under the shape's turns) nearest
-        # the object, which the reward and the success check measure against.
-        aim = nearest_target(self._distance_points, current, self.target, self._symmetries)
-        goal = self._points_local[idx] @ aim.rot.T + aim.pos
+        goal = self._points_local[idx] @ aim.T + self.target.pos
         self._obs_points, self._obs_normals = points, normals
         b = WORLD_BOUND
         obs = {
@@ -591,7 +598,7 @@ class ManipulateEnv(BinEnv):
             "blocked": bool(blocked),
             "out_of_bounds": bool(out_of_bounds),
             "upright": bool(upright),
-            "mujoco_warnings": int(sum(w.number for w in self._scene.data.warning)),
+            "mujoco_warnings": int(self._scene.data.warning.number.sum()),
             "mass": mass,
             "floor_friction": floor_friction,
         }

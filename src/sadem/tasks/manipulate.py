@@ -170,8 +170,11 @@ def target_from_grid(obj: ObjectSpec, x: float, y: float, theta: float) -> Pose:
     return Pose(np.array([x, y, rest_height(obj, rot_z(theta))]), mat_to_quat(rot_z(theta)))
 
 
-def _turns(symmetries: np.ndarray) -> np.ndarray:
-    """``(S, 3, 3)`` rotations about z by each angle of ``symmetries``."""
+def turn_matrices(symmetries: np.ndarray | None) -> np.ndarray | None:
+    """``(S, 3, 3)`` rotations about z by each angle of ``symmetries`` (rad), or None
+    for a shape without turn symmetries (``None`` or a single angle)."""
+    if symmetries is None or len(symmetries) <= 1:
+        return None
     c, s = np.cos(symmetries), np.sin(symmetries)
     turns = np.zeros((len(symmetries), 3, 3))
     turns[:, 0, 0], turns[:, 0, 1], turns[:, 1, 0], turns[:, 1, 1] = c, -s, s, c
@@ -179,14 +182,23 @@ def _turns(symmetries: np.ndarray) -> np.ndarray:
     return turns
 
 
-def _equivalent_distances(
-    points: np.ndarray, current: Pose, target: Pose, symmetries: np.ndarray
-) -> np.ndarray:
-    """``(S,)`` mean point distances from ``current`` to each equivalent target: the
-    target's rotation after each turn of ``symmetries`` in the object frame."""
+def nearest_equivalent(
+    points: np.ndarray, current: Pose, target: Pose, turns: np.ndarray | None
+) -> tuple[float, np.ndarray]:
+    """The mean distance of :func:`mean_distance` and the rotation ``(3, 3)`` of the
+    equivalent target it is measured to (the target's rotation after the nearest of
+    ``turns``, :func:`turn_matrices`, in the object frame; the target's own without
+    turns), in one pass."""
     a = points @ current.rot.T + current.pos
-    b = np.einsum("ij,sjk,mk->smi", target.rot, _turns(symmetries), points) + target.pos
-    return np.linalg.norm(a[None] - b, axis=2).mean(axis=1)
+    rot = target.rot
+    if turns is None:
+        b = points @ rot.T + target.pos
+        return float(np.linalg.norm(a - b, axis=1).mean()), rot
+    rots = rot @ turns
+    b = points @ rots.transpose(0, 2, 1) + target.pos
+    distances = np.linalg.norm(a - b, axis=2).mean(axis=1)
+    best = int(np.argmin(distances))
+    return float(distances[best]), rots[best]
 
 
 def mean_distance(
@@ -198,11 +210,7 @@ def mean_distance(
     :attr:`~sadem.sim.objects.ObjectSpec.yaw_symmetries`), the distance to the nearest
     of the target's equivalent poses: a box that stands half-turned on its target is
     on it."""
-    if symmetries is None or len(symmetries) <= 1:
-        a = points @ current.rot.T + current.pos
-        b = points @ target.rot.T + target.pos
-        return float(np.linalg.norm(a - b, axis=1).mean())
-    return float(_equivalent_distances(points, current, target, symmetries).min())
+    return nearest_equivalent(points, current, target, turn_matrices(symmetries))[0]
 
 
 def nearest_target(
@@ -211,10 +219,12 @@ def nearest_target(
     """The equivalent of ``target`` (under ``symmetries``, as :func:`mean_distance`
     takes them) nearest ``current``: the pose whose points the goal flow points at, so
     that the observation aims where the reward and the success check measure."""
-    if symmetries is None or len(symmetries) <= 1:
+    turns = turn_matrices(symmetries)
+    if turns is None:
         return target
-    best = int(np.argmin(_equivalent_distances(points, current, target, symmetries)))
-    return Pose(target.pos.copy(), mat_to_quat(target.rot @ _turns(symmetries)[best]))
+    return Pose(
+        target.pos.copy(), mat_to_quat(nearest_equivalent(points, current, target, turns)[1])
+    )
 
 
 def is_success(distance: float, current: Pose, cfg: TaskConfig) -> bool:
