@@ -374,9 +374,8 @@ class ApproachPlanner:
         path = []
         if mode == "side":
             back = here - push.side_offset * a
-            path.append(
-                Waypoint(np.r_[back[:2], max(back[2], floor)], push.approach_speed, "back off")
-            )
+            back = np.r_[back[:2], max(back[2], floor)]
+            path.append(Waypoint(back, push.leave_speed, "back off", guard=push.push_guard))
         last = path[-1].position if path else here
         clear = self.clear_height()
         path.append(Waypoint(np.r_[last[:2], max(clear, last[2])], push.approach_speed, "retreat"))
@@ -433,8 +432,11 @@ class ApproachPlanner:
             stride = Waypoint(end, push.push_speed, f"stride {k + 1}", guard=push.push_guard)
             path.append((stride, PUSH))
         if mode == "side":
+            # Guarded: an object that fell back across the way out stops the back off,
+            # and the arm leaves straight up from there (sadem.real.run).
             back = low(path[-1][0].position - push.side_offset * a)
-            path.append((Waypoint(back, push.approach_speed, "back off"), LEAVE))
+            guard = push.push_guard
+            path.append((Waypoint(back, push.leave_speed, "back off", guard=guard), LEAVE))
         last = path[-1][0].position
         path.append(
             (Waypoint(np.r_[last[:2], max(clear, last[2])], push.approach_speed, "retreat"), LEAVE)

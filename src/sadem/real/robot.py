@@ -147,7 +147,10 @@ class PushConfig:
     ``push_guard``: the TCP force (N) at which a stride stops short and the push ends
     (:attr:`Waypoint.guard`): an object pinned against the floor or a panel is not
     pushed harder, as the simulator's gripper, on its soft weld, cannot push it harder
-    either. The speeds are slower than the simulation's: they are for a real arm.
+    either; the back off of a side push is guarded too; ``leave_speed``: the back off's
+    speed, slow because the object may have fallen back across the way out (on the twin
+    at 0.2 m/s, 4 of 100 episodes met 43-69 N within one 20 ms tick, past the guard and
+    the 40 N stop). The speeds are slower than the simulation's: they are for a real arm.
     """
 
     precontact: float = 0.03
@@ -163,6 +166,7 @@ class PushConfig:
     finger_radius: float = ToolConfig().radius
     min_finger_height: float = 0.002
     push_guard: float = 20.0
+    leave_speed: float = 0.05
 
     @classmethod
     def from_primitive(cls, cfg: PrimitiveConfig, **overrides: Any) -> PushConfig:
@@ -283,7 +287,7 @@ def plan_push(
         plan.append(Waypoint(end, cfg.push_speed, f"stride {k + 1}"))
     if contact_mode(n, cfg) == "side":
         back = clamp(plan[-1].position - cfg.side_offset * a)
-        plan.append(Waypoint(back, cfg.approach_speed, "back off"))
+        plan.append(Waypoint(back, cfg.leave_speed, "back off", guard=cfg.push_guard))
     last = plan[-1].position
     plan.append(
         Waypoint(np.array([last[0], last[1], max(transit, last[2])]), cfg.approach_speed, "retreat")
@@ -888,26 +892,24 @@ class SimRobot(_CheckedRobot):
         self._segments = self._plan_joints(waypoints)
 
     def _execute(self, waypoints: list[Waypoint]) -> MotionReport:
-        m, d = self.model, self.data
+        d = self.data
         peak = 0.0
         reached = []
         settle_ticks = int(np.ceil(self.settle_time / self.tick))
         for i, (wp, rows) in enumerate(zip(waypoints, self._segments, strict=True)):
             for q in rows:
                 d.ctrl[self._act] = q
-                mujoco.mj_step(m, d, self.control_substeps)
-                peak = self._check_force(i, wp, peak)
+                peak, guarded = self._step_watched(i, wp, peak)
                 if self.on_tick is not None:
                     self.on_tick()
-                if wp.guard is not None and self._force > wp.guard:
+                if guarded:
                     return self._stop_short(i, reached, peak, waypoints)
             for _ in range(settle_ticks):
                 close = np.linalg.norm(self.tcp_position() - wp.position) <= self.reach_tol
                 if close and np.abs(d.qvel[self._qvel]).max() < self.still_speed:
                     break
-                mujoco.mj_step(m, d, self.control_substeps)
-                peak = self._check_force(i, wp, peak)
-                if wp.guard is not None and self._force > wp.guard:
+                peak, guarded = self._step_watched(i, wp, peak)
+                if guarded:
                     return self._stop_short(i, reached, peak, waypoints)
             here = self.tcp_position()
             if wp.guard is not None and np.linalg.norm(here - wp.position) > self.reach_tol:
@@ -921,6 +923,18 @@ class SimRobot(_CheckedRobot):
                 )
             reached.append(here)
         return MotionReport(np.array(reached), peak, waypoints)
+
+    def _step_watched(self, index: int, wp: Waypoint, peak: float) -> tuple[float, bool]:
+        """One control tick of physics, the force read at every physics step as a UR
+        controller's 500 Hz loop does (at the tick alone a stiff contact went from under
+        a 20 N guard to over the 40 N stop between two reads); stops at the guard.
+        Returns the new peak and whether the guard was passed."""
+        for _ in range(self.control_substeps):
+            mujoco.mj_step(self.model, self.data)
+            peak = self._check_force(index, wp, peak)
+            if wp.guard is not None and self._force > wp.guard:
+                return peak, True
+        return peak, False
 
     def _stop_short(
         self, index: int, reached: list[np.ndarray], peak: float, waypoints: list[Waypoint]

@@ -892,15 +892,19 @@ def run_episode(
             waypoints = choice.plan.waypoints
             motion = tape.motion(cell.robot.follow, waypoints)
             entry["peak_force"] = float(motion.peak_force)
-            if motion.guarded is not None:
-                # The object did not give way: the push ends where the arm stopped.
-                entry["guarded"] = motion.waypoints[motion.guarded].label
-                way_out = planner.leave(
-                    tape.tcp(cell.robot.tcp_position), choice.direction, choice.plan.mode
-                )
+            guarded = motion
+            mode = choice.plan.mode
+            while guarded.guarded is not None:
+                # The object did not give way (a stride), or lies across the way back (the
+                # back off): the arm leaves from where it stopped, straight up once the
+                # back off was stopped.
+                label = guarded.waypoints[guarded.guarded].label
+                entry.setdefault("guarded", label)
+                mode = "top" if label == "back off" else mode
+                way_out = planner.leave(tape.tcp(cell.robot.tcp_position), choice.direction, mode)
                 entry["waypoints"] += [_waypoint_entry(w) for w in way_out]
-                exit_motion = tape.motion(cell.robot.follow, way_out)
-                entry["peak_force"] = max(entry["peak_force"], float(exit_motion.peak_force))
+                guarded = tape.motion(cell.robot.follow, way_out)
+                entry["peak_force"] = max(entry["peak_force"], float(guarded.peak_force))
             if film is not None:
                 film.snap()
             pose, idx, points, normals, env_points, env_labels = eyes.look()
