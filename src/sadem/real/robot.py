@@ -966,18 +966,21 @@ class SimRobot(_CheckedRobot):
         ``(ngeom,)`` only, if given): world points ``(K, 3)`` and the forces ``(K, 3)``
         (N, world frame) that they apply to the tool."""
         m, d = self.model, self.data
+        n = d.ncon
+        if n == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        # The contacts are filtered as arrays: the force is read at every physics step.
         tool = self._tool_geom
-        points, forces = [], []
-        local = np.zeros(6)
-        for i in range(d.ncon):
-            g1, g2 = d.contact.geom[i]
-            if not (tool[g1] or tool[g2]):
-                continue
-            if other is not None and not (other[g2] if tool[g1] else other[g1]):
-                continue
-            mujoco.mj_contactForce(m, d, i, local)
-            # The contact force acts on geom2 along +normal (frame row 0) from geom1.
-            world = d.contact.frame[i].reshape(3, 3).T @ local[:3]
-            points.append(d.contact.pos[i].copy())
-            forces.append(world if tool[g2] else -world)
-        return np.array(points).reshape(-1, 3), np.array(forces).reshape(-1, 3)
+        geom = d.contact.geom[:n]
+        on1, on2 = tool[geom[:, 0]], tool[geom[:, 1]]
+        hit = on1 | on2
+        if other is not None:
+            hit &= np.where(on1, other[geom[:, 1]], other[geom[:, 0]])
+        idx = np.flatnonzero(hit)
+        local = np.zeros((len(idx), 6))
+        for row, i in enumerate(idx):
+            mujoco.mj_contactForce(m, d, int(i), local[row])
+        # The contact force acts on geom2 along +normal (frame row 0) from geom1.
+        world = np.einsum("kji,kj->ki", d.contact.frame[idx].reshape(-1, 3, 3), local[:, :3])
+        sign = np.where(on2[idx], 1.0, -1.0)
+        return d.contact.pos[idx].copy(), world * sign[:, None]
