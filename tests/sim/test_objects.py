@@ -334,3 +334,14 @@ def test_every_decomposition_setting_is_in_the_cache_key(tmp_path, monkeypatch):
         from_mesh(path, size=0.16, decomposition=settings, progress=False)
         assert runs[-1] == settings
     assert len(runs) == 1 + len(changes)
+
+
+def test_a_mesh_path_resolves_as_an_object_and_a_missing_one_is_named(tmp_path):
+    path = tmp_path / "brick.stl"
+    trimesh.creation.box(extents=(0.12, 0.05, 0.07)).export(path)
+    (spec,) = resolve_objects(str(path))
+    assert spec.name == "brick"
+    assert np.ptp(spec.hull_vertices, axis=0).max() == pytest.approx(0.15, rel=1e-6)
+    assert [s.name for s in resolve_objects(["box", str(path)])] == ["box", "brick"]
+    with pytest.raises(ValueError, match="no mesh file at .*missing.obj"):
+        resolve_objects(str(tmp_path / "missing.obj"))

@@ -333,8 +333,15 @@ def get_object(name: str) -> ObjectSpec:
         ) from None
 
 
+MESH_SUFFIXES = (".obj", ".stl")
+"""File suffixes that :func:`resolve_objects` imports with :func:`from_mesh`."""
+
+
 def resolve_objects(objects: str | ObjectSpec | list | tuple) -> tuple[ObjectSpec, ...]:
-    """Turn a set name, an object name, a spec, or a list of names/specs into specs."""
+    """Turn a set name, an object name, a path to an OBJ or STL mesh (imported with
+    :func:`from_mesh`'s defaults, named after the file), a spec, or a list of them into
+    specs. A mesh path is what lets the command line (``--objects mug.obj``) and a
+    run's saved settings take a user's mesh; the import is cached on disk."""
     if isinstance(objects, ObjectSpec):
         return (objects,)
     if isinstance(objects, str):
@@ -342,9 +349,13 @@ def resolve_objects(objects: str | ObjectSpec | list | tuple) -> tuple[ObjectSpe
             return tuple(CATALOG[n] for n in OBJECT_SETS[objects])
         if objects in CATALOG:
             return (CATALOG[objects],)
+        if objects.lower().endswith(MESH_SUFFIXES):
+            if not Path(objects).is_file():
+                raise ValueError(f"no mesh file at {objects!r}")
+            return (from_mesh(objects),)
         raise ValueError(
             f"unknown object set or object {objects!r}; sets: {', '.join(OBJECT_SETS)}; "
-            f"objects: {', '.join(CATALOG)}"
+            f"objects: {', '.join(CATALOG)}; or a path to an .obj or .stl mesh"
         )
     if isinstance(objects, (list, tuple)):
         if not objects:
