@@ -83,7 +83,9 @@ class ManipulateEnv(BinEnv):
 
     * ``object_points`` ``(N_o, 3)`` float32: visible object surface points, world frame (m).
     * ``object_normals`` ``(N_o, 3)`` float32: their outward unit normals.
-    * ``goal_flow`` ``(N_o, 3)`` float32: each point's target position minus its position.
+    * ``goal_flow`` ``(N_o, 3)`` float32: each point's target position minus its position,
+      the target taken as its equivalent under the shape's turns about z nearest the
+      object (the one the reward measures to).
     * ``env_points`` ``(N_e, 3)`` float32: floor and panel points.
     * ``env_labels`` ``(N_e,)`` float32: 0.0 plane (floor), 1.0 wall (panel).
     * ``action_type`` ``Discrete(2)``: 0 poke, 1 flip (the high-level decision).
@@ -108,7 +110,10 @@ class ManipulateEnv(BinEnv):
 
     ## Reward
     Eq. 7: minus the mean distance (m) between corresponding object points at the
-    current and the target pose (over a fixed set of 256 surface points). An object that
+    current and the target pose (over a fixed set of 256 surface points), to the nearest
+    of the target's equivalents under the turns about the object's z axis that map its
+    shape onto itself (:attr:`~sadem.sim.objects.ObjectSpec.yaw_symmetries`: a box
+    standing half-turned is on target). An object that
     leaves the bin ends the episode, and that last reward counts its distance once for
     every step left (``1 + max_steps - steps`` times): with negative rewards an episode
     that ends for free would teach the agent to throw the object out.
