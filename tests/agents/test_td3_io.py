@@ -15,6 +15,7 @@ from sadem.agents.td3 import HybridTD3
 from sadem.cli import build_parser
 from sadem.core.provenance import versions
 from sadem.envs.synthetic import PerPointPushEnv
+from sadem.training.run import WORLD
 
 
 def short_run(seed):
@@ -416,6 +417,24 @@ def test_a_resume_keeps_the_saved_settings_unless_a_flag_is_given(tmp_path):
     assert changed["run"]["total_steps"] == 40
     assert changed["changes"] == [{"steps": 30, "total_steps": 40}]
     assert json.loads((run / "latest.json").read_text())["steps"] == 40
+
+
+def test_a_run_of_another_world_is_not_resumed(tmp_path):
+    run = tmp_path / "run"
+    new = ["--out", str(run), "--env", "synthetic", "--total-steps", "20", "--no-progress"]
+    new += ["--learning-starts", "10", "--checkpoint-every", "10", "--eval-every", "0"]
+    assert run_cli(["train", "low", *new]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["run"]["world"] == WORLD
+    # A run saved before runs recorded their world was trained in world v1.
+    del config["run"]["world"]
+    (run / "config.json").write_text(json.dumps(config))
+    steps = json.loads((run / "latest.json").read_text())["steps"]
+    with pytest.raises(
+        ValueError, match=f"trained in world v1, and this package simulates world {WORLD}"
+    ):
+        run_cli(["train", "low", "--resume", str(run), "--total-steps", "30"])
+    assert json.loads((run / "latest.json").read_text())["steps"] == steps
 
 
 def test_shipped_single_agent_is_an_imitation_student():

@@ -24,6 +24,7 @@ from sadem.training.run import (
     MANIPULATE,
     RECORDS,
     REPLAY_BUFFER,
+    WORLD,
     RunConfig,
     ablated,
     env_factory,
@@ -153,6 +154,12 @@ def train(
             raise ValueError("init_from applies to new runs; a resumed run keeps its networks")
         saved = read_config(run_dir)
         saved_run, agent = load_run_config(run_dir)
+        if saved_run.world != WORLD:
+            raise ValueError(
+                f"run {run_dir} was trained in world {saved_run.world}, and this package "
+                f"simulates world {WORLD}: start a new run (--init-from one of its "
+                "checkpoints keeps its networks)"
+            )
         if overrides.get("preset", saved_run.preset) != saved_run.preset:
             raise ValueError(
                 f"run {run_dir} was trained with preset {saved_run.preset!r}, not "
@@ -163,6 +170,8 @@ def train(
         changes = list(saved.get("changes", []))
     else:
         run = replace(run or RunConfig(), **overrides)
+        if run.world != WORLD:
+            raise ValueError(f"a new run is trained in world {WORLD}, not {run.world!r}")
         agent = ablated(agent or get_preset(run.preset), run.ablation)
         if (run_dir / CONFIG).exists():
             raise ValueError(f"{run_dir} already holds a run; use --resume to continue it")

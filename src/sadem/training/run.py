@@ -40,6 +40,12 @@ ABLATIONS = ("no-stiffness", "no-memory", "discrete-reward")
 REPLAY_BUFFER = "replay_buffer.npz"
 CONFIG = "config.json"
 
+WORLD = "v2"
+"""The simulated world the envs hold (``docs/results.md``: v2 has compliant contacts with
+``k_s`` in [100, 1000] N/m and success up to the shape's turns; v1 had the torque model
+at 40-160 N/m). A run records it, and a resume refuses a run of another world, whose
+replay buffer and schedule hold another world's transitions."""
+
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -67,6 +73,8 @@ class RunConfig:
     """A high-level ablation (:data:`ABLATIONS`), or ``None`` for the full method."""
     adhesive: bool = False
     """The successive-adhesive baseline: the gripper does not return between steps."""
+    world: str = WORLD
+    """The world the run was trained in (:data:`WORLD` for new runs)."""
 
     def __post_init__(self) -> None:
         for name in ("total_steps", "n_envs", "checkpoint_every"):
@@ -186,7 +194,9 @@ def read_config(run_dir: Path) -> dict[str, Any]:
 def load_run_config(run_dir: Path) -> tuple[RunConfig, AgentConfig]:
     """The run and agent settings saved in a run directory."""
     data = read_config(run_dir)
-    return RunConfig(**data["run"]), AgentConfig.from_dict(data["agent"])
+    # Runs saved before the world was recorded were trained in world v1.
+    run = {"world": "v1", **data["run"]}
+    return RunConfig(**run), AgentConfig.from_dict(data["agent"])
 
 
 def ablated(agent: AgentConfig, ablation: str | None) -> AgentConfig:
