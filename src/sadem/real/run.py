@@ -131,8 +131,9 @@ from sadem.tasks.manipulate import (
     TaskConfig,
     is_success,
     mean_distance,
-    nearest_target,
+    nearest_equivalent,
     sample_initial,
+    turn_matrices,
 )
 
 __all__ = [
@@ -844,20 +845,23 @@ def run_episode(
         )
         if isinstance(low, EpisodicPolicy):
             low.reset()
+        turns = turn_matrices(obj.yaw_symmetries)
         for step in range(cfg.max_steps):
             s0 = time.perf_counter()
+            # One pass: the distance the success check reads and the equivalent target
+            # the goal flow points at (as Manipulate-v0 does).
+            distance, aim = nearest_equivalent(samples.points, pose, target, turns)
             obs = _observation(
                 samples,
                 idx,
                 points,
                 normals,
-                nearest_target(samples.points, pose, target, obj.yaw_symmetries),
+                Pose(target.pos, mat_to_quat(aim)),
                 env_points,
                 env_labels,
                 action_type,
                 k_est if cfg.observe_stiffness else None,
             )
-            distance = mean_distance(samples.points, pose, target, obj.yaw_symmetries)
             if is_success(distance, pose, cfg.task):
                 record.estimated_success = True
                 break
